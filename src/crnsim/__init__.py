@@ -1,0 +1,19 @@
+"""crnsim: node selection in communication-limited cognitive radar networks.
+
+A fast, faithful simulator of the network of Howard, Thornton and Buehrer, "Timely Target
+Tracking in Cognitive Radar Networks": M radar nodes track targets with Kalman filters and a
+fusion center hears only C of them per update period, chosen by a selection policy.
+
+>>> import crnsim
+>>> result = crnsim.simulate(crnsim.Scenario(capacity=5), policy="aoi", seed=1)
+>>> sorted(result.summary())
+['frac_under_5m', 'mean_age', 'mean_error', 'mean_missed', 'mean_peak_age']
+"""
+
+from crnsim.errors import ConfigError
+from crnsim.scenario import Scenario
+from crnsim.simulation import RunResult, simulate
+
+__version__ = "0.1.0"
+
+__all__ = ["ConfigError", "RunResult", "Scenario", "__version__", "simulate"]

@@ -1,0 +1,217 @@
+"""One run of the network: scene, nodes and fusion center, CPI by CPI.
+
+Four independent random streams come from one seed through ``SeedSequence.spawn``: the
+scene (births, motion, turns, retirements, visibility, variances), the update schedule, the
+nodes' measurement noise and the policy. None of the first three depends on the policy or
+the capacity, so for one seed every policy faces the same targets and the same measurements
+(common random numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from crnsim.fusion_center import FusionCenter
+from crnsim.metrics import Recorder, error_ecdf, summarize
+from crnsim.nodes import NodeHistory, simulate_nodes
+from crnsim.policies import Full, Policy, make_policy
+from crnsim.scenario import Scenario
+from crnsim.targets import TargetHistory, simulate_targets
+
+#: Names of the independent random streams, in the order they are spawned from the seed.
+STREAMS = ("scene", "schedule", "noise", "policy")
+
+
+def streams(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
+    """The run's independent generators, spawned from one seed."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return {
+        name: np.random.default_rng(child)
+        for name, child in zip(STREAMS, ss.spawn(len(STREAMS)), strict=True)
+    }
+
+
+@dataclass(eq=False)
+class RunResult:
+    """The tables of one run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The configuration actually run (``capacity`` is M for the ``full`` policy).
+    policy : str
+        Name of the policy.
+    seed : int
+        The run's seed.
+    periods : DataFrame
+        One row per update period: ``t``, ``cpi``, ``n_targets``, ``n_tracks``,
+        ``n_missed``, ``n_unobservable``, ``mean_age``, ``mean_error``, ``frac_under_5m``,
+        ``n_available``, ``n_reports``, ``n_started``, ``n_retired``, ``selected`` and
+        ``available`` (lists of node indices).
+    errors : DataFrame
+        One row per (update period, FC track whose target is alive): ``t``, ``track_id``,
+        ``error`` (m), ``age``.
+    peaks : DataFrame
+        One row per age reset: ``t``, ``track_id``, ``peak_age`` (the age just before).
+    nodes : DataFrame
+        Per node: ``node``, ``times_selected``, ``times_available``, ``frac_selected``,
+        ``frac_available``.
+    trace : dict of DataFrame or None
+        With ``trace=True``: per-CPI ``truth``, ``measurements``, ``node_tracks``, ``flags``.
+    """
+
+    scenario: Scenario
+    policy: str
+    seed: int
+    periods: pd.DataFrame
+    errors: pd.DataFrame
+    peaks: pd.DataFrame
+    nodes: pd.DataFrame
+    trace: dict[str, pd.DataFrame] | None = None
+    _summary: dict[str, float] = field(default_factory=dict, repr=False)
+
+    def summary(self) -> dict[str, float]:
+        """mean_error, frac_under_5m, mean_age, mean_peak_age, mean_missed."""
+        if not self._summary:
+            self._summary = summarize(self.periods, self.peaks)
+        return dict(self._summary)
+
+    def ecdf(self, thresholds: Any) -> np.ndarray:
+        """Time-averaged fraction of active tracks with error under each threshold (m)."""
+        return error_ecdf(self.errors, thresholds)
+
+
+def policy_name(policy: Any) -> str:
+    """A short name for a policy object or name."""
+    if isinstance(policy, str):
+        return policy
+    name = getattr(policy, "name", None)
+    return name if isinstance(name, str) else type(policy).__name__
+
+
+def simulate(
+    scenario: Scenario | None = None,
+    policy: str | Policy = "aoi",
+    seed: int = 0,
+    trace: bool = False,
+) -> RunResult:
+    """Simulate one run of the network.
+
+    Parameters
+    ----------
+    scenario
+        The configuration; defaults to ``Scenario()`` (the paper's Table I).
+    policy
+        A policy name (``"aoi"``, ``"ucb"``, ``"random"``, ``"round-robin"``, ``"full"``) or
+        an object with ``select(view, rng)``. ``reset()`` is called on it first, if present.
+    seed
+        Fixes the run bit for bit.
+    trace
+        Also keep per-CPI tables of truth, measurements, node tracks and flags.
+    """
+    sc = scenario if scenario is not None else Scenario()
+    pol: Any = make_policy(policy) if isinstance(policy, str) else policy
+    if isinstance(pol, Full):
+        sc = sc.replace(capacity=sc.n_nodes)
+    rng = streams(seed)
+    truth, history = simulate_network(sc, rng, trace=trace)
+    return run_fusion_center(sc, truth, history, pol, rng["policy"], seed=seed, trace=trace)
+
+
+def simulate_network(
+    scenario: Scenario, rng: dict[str, np.random.Generator], *, trace: bool = False
+) -> tuple[TargetHistory, NodeHistory]:
+    """The policy-independent part of a run: ground truth, update schedule and nodes.
+
+    It depends on no FC field of the scenario (capacity, fusion, ages, α, β, γ, ...), so one
+    result can serve every policy and capacity of a seed.
+    """
+    truth = simulate_targets(scenario, rng["scene"])
+    is_update = rng["schedule"].random(scenario.n_cpi) < scenario.update_prob
+    history = simulate_nodes(scenario, truth, is_update, rng["noise"], trace=trace)
+    return truth, history
+
+
+def run_fusion_center(
+    scenario: Scenario,
+    truth: TargetHistory,
+    history: NodeHistory,
+    policy: Any,
+    rng: np.random.Generator,
+    *,
+    seed: int = 0,
+    trace: bool = False,
+) -> RunResult:
+    """Run the fusion center and the policy over a precomputed network history."""
+    sc = scenario
+    m = sc.n_nodes
+    if hasattr(policy, "reset"):
+        policy.reset()
+    fc = FusionCenter(sc)
+    cpis = history.update_cpis
+    recorder = Recorder(m, cpis.size)
+    n_targets = truth.count_per_cpi()
+    n_unobservable = truth.count_per_cpi(np.asarray(~truth.visible.any(axis=1)))
+
+    # Flags in closed form, equivalent to Algorithm 1 (docs/model.md): A_k is raised iff
+    # node k had an interesting CPI after its last selection and fewer than a_max CPIs ago.
+    last_event = _last_true(history.interesting)
+    last_selected = np.full(m, -1, dtype=np.intp)
+    selections = np.zeros((sc.n_cpi, m), dtype=bool)
+    for i, cpi in enumerate(cpis.tolist()):
+        last = last_event[cpi]
+        available = (last > last_selected) & (cpi - last < sc.flag_hold)
+        upd = fc.update(
+            t=i + 1,
+            cpi=cpi,
+            available=available,
+            policy=policy,
+            rng=rng,
+            nodes=history,
+            snapshot=history.snapshot(i),
+            n_ids=truth.n_targets,
+        )
+        last_selected[upd.selected] = cpi
+        selections[cpi, upd.selected] = True
+        recorder.record(upd, fc, truth, n_targets[cpi], n_unobservable[cpi])
+
+    periods, errors, peaks, node_table = recorder.tables()
+    tables = None
+    if trace:
+        assert history.trace is not None
+        # The flag after CPI n, before any update period at n: selections strictly before n.
+        sel_before = np.vstack((np.full((1, m), -1), _last_true(selections)[:-1]))
+        flags = (last_event > sel_before) & (
+            np.arange(sc.n_cpi)[:, None] - last_event < sc.flag_hold
+        )
+        tables = {
+            "truth": truth.truth_table(),
+            **history.trace,
+            "flags": pd.DataFrame(
+                {
+                    "cpi": np.repeat(np.arange(sc.n_cpi), m),
+                    "node": np.tile(np.arange(m), sc.n_cpi),
+                    "flag": flags.ravel(),
+                }
+            ),
+        }
+    return RunResult(
+        scenario=sc,
+        policy=policy_name(policy),
+        seed=seed,
+        periods=periods,
+        errors=errors,
+        peaks=peaks,
+        nodes=node_table,
+        trace=tables,
+    )
+
+
+def _last_true(events: np.ndarray) -> np.ndarray:
+    """(n, M) index of the last True at or before each row, per column; −10¹² if none."""
+    idx = np.where(events, np.arange(events.shape[0])[:, None], -(10**12))
+    return np.maximum.accumulate(idx, axis=0)

@@ -1,0 +1,210 @@
+"""Ground truth: births, motion, turns and retirements of targets, for a whole run at once.
+
+Targets do not react to the radar network, so their history is generated in one vectorized
+pass, with no loop over CPIs or targets. The per-CPI laws are those of MODEL.md: in each CPI
+every live target (1) moves, (2) with probability p_t draws a new velocity, (3) with
+probability p_r retires; then Poisson(p_s) targets are born.
+
+Storage is target-major: the rows of target j, one per CPI in which it is live, are
+``rows_start[j] … rows_start[j] + n_rows[j] − 1``, for CPIs ``first[j] … last[j]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from crnsim.scenario import Scenario
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class TargetHistory:
+    """The ground truth of one run.
+
+    A target is *live* in CPI n when it exists after that CPI's scene step (it was born in
+    or before n and has not retired in or before n); the nodes measure exactly the live
+    targets. Target ids are ``0 … n_targets − 1`` and are never reused.
+
+    Attributes
+    ----------
+    n_cpi : int
+        Number of CPIs.
+    born : (N,) int
+        CPI of birth; −1 for targets of the initial scene.
+    first, last : (N,) int
+        First and last CPI in which the target is live (``last < first`` if it retired in
+        CPI 0 before ever being seen).
+    retired : (N,) int
+        CPI in which it retired (``last + 1``); ``n_cpi`` if it outlived the run.
+    visible : (N, M) bool
+        Whether node k can see target j (drawn at birth with probability p_o).
+    variance : (N, M) float
+        σ_kj, per-axis measurement variance (m²), InverseGamma(a, b), drawn at birth.
+    rows_start : (N,) int
+        First row of each target in the row arrays.
+    position, velocity : (R, 2) float
+        Position (m) and velocity (m/CPI) after the scene step of each live CPI.
+    """
+
+    n_cpi: int
+    born: IntArray
+    first: IntArray
+    last: IntArray
+    visible: BoolArray
+    variance: FloatArray
+    rows_start: IntArray
+    position: FloatArray
+    velocity: FloatArray
+
+    @property
+    def n_targets(self) -> int:
+        """Number of targets ever created."""
+        return int(self.born.shape[0])
+
+    @property
+    def retired(self) -> IntArray:
+        """CPI of retirement; ``n_cpi`` for targets live at the end."""
+        return np.where(self.last >= self.n_cpi - 1, self.n_cpi, self.last + 1)
+
+    @property
+    def n_rows(self) -> IntArray:
+        """Number of live CPIs of each target."""
+        return np.maximum(self.last - self.first + 1, 0)
+
+    def alive_at(self, ids: IntArray, cpi: int) -> BoolArray:
+        """Whether each target in ``ids`` is live in CPI ``cpi``."""
+        return (self.first[ids] <= cpi) & (cpi <= self.last[ids])
+
+    def rows_at(self, ids: IntArray, cpi: int) -> IntArray:
+        """Rows of targets ``ids``, all live in CPI ``cpi``."""
+        return self.rows_start[ids] + (cpi - self.first[ids])
+
+    def count_per_cpi(self, mask: BoolArray | None = None) -> IntArray:
+        """(n_cpi,) number of live targets in each CPI (restricted to ``mask`` if given)."""
+        keep = self.n_rows > 0 if mask is None else (self.n_rows > 0) & mask
+        delta = np.zeros(self.n_cpi + 1, dtype=np.intp)
+        np.add.at(delta, self.first[keep], 1)
+        np.add.at(delta, self.last[keep] + 1, -1)
+        return np.cumsum(delta[:-1])
+
+    def truth_table(self) -> pd.DataFrame:
+        """One row per (CPI, live target): ``cpi``, ``target_id``, ``x``, ``y``, ``vx``, ``vy``."""
+        n_rows = self.n_rows
+        target = np.repeat(np.arange(self.n_targets), n_rows)
+        cpi = np.arange(target.size) - np.repeat(self.rows_start, n_rows) + self.first[target]
+        order = np.lexsort((target, cpi))
+        return pd.DataFrame(
+            {
+                "cpi": cpi[order],
+                "target_id": target[order],
+                "x": self.position[order, 0],
+                "y": self.position[order, 1],
+                "vx": self.velocity[order, 0],
+                "vy": self.velocity[order, 1],
+            }
+        )
+
+
+def _draw_velocity(rng: np.random.Generator, n: int, sc: Scenario) -> FloatArray:
+    speed = rng.uniform(sc.speed_min, sc.speed_max, n)
+    heading = rng.uniform(0.0, 2.0 * np.pi, n)
+    return np.column_stack((speed * np.cos(heading), speed * np.sin(heading)))
+
+
+def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHistory:
+    """Generate the ground truth of a whole run from the scene stream ``rng``."""
+    sc = scenario
+    n_cpi, m = sc.n_cpi, sc.n_nodes
+    n_initial = int(rng.poisson(sc.mean_targets)) if sc.initial_scene == "steady" else 0
+    births = rng.poisson(sc.birth_rate, n_cpi)
+    born = np.concatenate(
+        (np.full(n_initial, -1, dtype=np.intp), np.repeat(np.arange(n_cpi, dtype=np.intp), births))
+    )
+    n = born.size
+    start_pos = rng.uniform(0.0, sc.region_size, (n, 2))
+    start_vel = _draw_velocity(rng, n, sc)
+    visible = rng.random((n, m)) < sc.observe_prob
+    # InverseGamma(a, scale b) is b / Gamma(a, 1).
+    variance = sc.variance_scale / rng.gamma(sc.variance_shape, 1.0, (n, m))
+    # Number of scene steps (move-turn-retire) a target takes until its retirement, the
+    # first success of a Bernoulli(p_r) per step; the initial scene steps from CPI 0, a
+    # target born in CPI b from CPI b + 1.
+    steps = rng.geometric(sc.retire_prob, n)
+    first = np.maximum(born, 0)
+    first_step = born + 1
+    retire_cpi = first_step + steps - 1  # may exceed the run: it outlives it
+    last = np.minimum(retire_cpi - 1, n_cpi - 1)
+
+    # Rows: one per live CPI, target-major.
+    n_rows = np.maximum(last - first + 1, 0)
+    rows_start = np.concatenate(([0], np.cumsum(n_rows)[:-1])).astype(np.intp)
+    total = int(n_rows.sum())
+    target = np.repeat(np.arange(n, dtype=np.intp), n_rows)
+    cpi = np.arange(total, dtype=np.intp) - np.repeat(rows_start, n_rows) + first[target]
+    is_first = np.zeros(total, dtype=bool)
+    is_first[rows_start[n_rows > 0]] = True
+    # A turn in CPI c changes the velocity from c on; a target born in c does not turn in c.
+    turn = rng.random(total) < sc.turn_prob
+    turn &= ~(is_first & (born[target] >= 0))
+    new_vel = _draw_velocity(rng, int(turn.sum()), sc)
+    starts_segment = is_first | turn
+    segment = np.cumsum(starts_segment) - 1
+    seg_rows = np.flatnonzero(starts_segment)
+    seg_vel = start_vel[target[seg_rows]]
+    seg_vel[turn[seg_rows]] = new_vel
+    velocity = seg_vel[segment]
+
+    # Positions: the first row holds the birth position (or the initial one moved once);
+    # every later row adds the velocity of the row before.
+    step = np.empty((total, 2))
+    step[1:] = velocity[:-1] * sc.dt
+    init_moved = start_pos + np.where((born < 0)[:, None], start_vel * sc.dt, 0.0)
+    step[is_first] = init_moved[target[is_first]]
+    position = _segmented_cumsum(step, rows_start[n_rows > 0], total)
+
+    if sc.retire_on_exit:
+        outside = ((position < 0.0) | (position > sc.region_size)).any(axis=1)
+        first_out = np.full(n, np.iinfo(np.intp).max)
+        np.minimum.at(first_out, target[outside], cpi[outside])
+        exits = first_out <= last
+        if exits.any():
+            last = np.where(exits, first_out - 1, last)
+            keep = cpi <= last[target]
+            position, velocity = position[keep], velocity[keep]
+            n_rows = np.maximum(last - first + 1, 0)
+            rows_start = np.concatenate(([0], np.cumsum(n_rows)[:-1])).astype(np.intp)
+
+    return TargetHistory(
+        n_cpi=n_cpi,
+        born=born,
+        first=first,
+        last=last,
+        visible=visible,
+        variance=variance,
+        rows_start=rows_start,
+        position=position,
+        velocity=velocity,
+    )
+
+
+def _segmented_cumsum(values: FloatArray, starts: IntArray, total: int) -> FloatArray:
+    """Cumulative sums of ``values`` ((R, d)) restarting at each row in ``starts``.
+
+    One global cumsum minus the running total before each segment: the rounding error is
+    about 1e-16 times the grand total (around 1e-11 m for a default run).
+    """
+    if total == 0:
+        return values.copy()
+    out = np.cumsum(values, axis=0)
+    seg_len = np.diff(np.append(starts, total))
+    before = np.zeros_like(values[: starts.size])
+    before[1:] = out[starts[1:] - 1]
+    out -= np.repeat(before, seg_len, axis=0)
+    return out

@@ -1,0 +1,89 @@
+import numpy as np
+import pytest
+
+from crnsim.scenario import Scenario
+from crnsim.targets import simulate_targets
+
+
+def history(seed=0, **kw):
+    return simulate_targets(Scenario(**kw), np.random.default_rng(seed))
+
+
+def test_rows_follow_the_motion_law():
+    h = history(1, n_cpi=500)
+    sc = Scenario(n_cpi=500)
+    tt = h.truth_table().sort_values(["target_id", "cpi"])
+    for _, g in tt.groupby("target_id"):
+        pos, vel = g[["x", "y"]].to_numpy(), g[["vx", "vy"]].to_numpy()
+        assert np.all(np.diff(g["cpi"]) == 1)
+        # Each CPI moves by the velocity held after the previous CPI's turn.
+        np.testing.assert_allclose(np.diff(pos, axis=0), vel[:-1] * sc.dt, atol=1e-9)
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        assert np.all((speed >= 1.0 - 1e-12) & (speed <= 5.0 + 1e-12))
+
+
+def test_births_are_in_the_region_and_ids_are_never_reused():
+    h = history(2, n_cpi=1000)
+    born = h.born >= 0
+    first_rows = h.rows_start[born & (h.n_rows > 0)]
+    p = h.position[first_rows]
+    assert np.all((p >= 0) & (p <= 1000))
+    assert np.all(np.diff(h.born) >= 0)  # ids in order of birth
+    tt = h.truth_table()
+    assert not tt.duplicated(["cpi", "target_id"]).any()
+
+
+def test_initial_scene_options():
+    empty = history(3, initial_scene="empty", n_cpi=50)
+    assert (empty.born >= 0).all()
+    steady = history(3, n_cpi=50)
+    assert (steady.born == -1).sum() > 5
+
+
+def test_retire_on_exit_keeps_every_live_row_inside():
+    h = history(4, retire_on_exit=True, n_cpi=3000, region_size=200.0)
+    p = h.position
+    assert np.all((p >= 0) & (p <= 200.0))
+    # Without the option targets fly out of a small region.
+    h2 = history(4, n_cpi=3000, region_size=200.0)
+    assert ((h2.position < 0) | (h2.position > 200.0)).any()
+
+
+def test_turn_rate():
+    h = history(5, n_cpi=5000, turn_prob=0.05)
+    tt = h.truth_table().sort_values(["target_id", "cpi"])
+    same_target = np.diff(tt["target_id"].to_numpy()) == 0
+    changed = (np.diff(tt[["vx", "vy"]].to_numpy(), axis=0) != 0).any(axis=1)
+    # Rows after the first of each target turn with probability p_t (birth rows excluded).
+    rate = changed[same_target].mean()
+    n = same_target.sum()
+    assert abs(rate - 0.05) < 4 * np.sqrt(0.05 * 0.95 / n)
+
+
+@pytest.mark.slow
+def test_mean_live_targets_is_birth_over_retire():
+    # The live count is stationary Poisson(N̄ = p_s/p_r = 20) with correlation time
+    # 1/p_r = 200 CPIs; the mean over 10 runs of 20 000 CPIs has sd ≈ sqrt(20·400/2e5) ≈ 0.2.
+    means = [history(s, n_cpi=20_000).count_per_cpi().mean() for s in range(10)]
+    assert abs(np.mean(means) - 20.0) < 0.8
+
+
+@pytest.mark.slow
+def test_unobservable_targets_match_the_analytic_floor():
+    # N̄ (1 − p_o)^M = 20 · 0.8^15 ≈ 0.70; sd of the 10-run mean ≈ sqrt(0.7·400/2e5) ≈ 0.04.
+    sc = Scenario(n_cpi=20_000)
+    means = []
+    for s in range(10):
+        h = simulate_targets(sc, np.random.default_rng(s))
+        means.append(h.count_per_cpi(~h.visible.any(axis=1)).mean())
+    assert abs(np.mean(means) - sc.unobservable_floor) < 0.16
+
+
+def test_lifetimes_are_geometric():
+    h = history(6, n_cpi=20_000, initial_scene="empty")
+    # Born well before the end (P(life > 3000) = e^-15), so censoring does not bias the mean.
+    done = (h.born >= 0) & (h.born < 17_000)
+    assert (h.last[done] < 20_000 - 1).all()
+    life = h.retired[done] - h.born[done]  # scene steps taken, Geometric(p_r)
+    n = done.sum()
+    assert abs(life.mean() - 200.0) < 4 * 200.0 / np.sqrt(n)
