@@ -1,0 +1,174 @@
+"""The ``crnsim`` command line.
+
+Every user mistake (a bad field, file, policy or method) is a :class:`ConfigError`, printed
+as one line naming what is wrong, with exit status 2 and nothing written.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from crnsim import __version__
+from crnsim.errors import ConfigError
+from crnsim.policies import POLICY_NAMES, make_policy
+from crnsim.scenario import Scenario
+
+app = typer.Typer(
+    name="crnsim",
+    help="Node selection in communication-limited cognitive radar networks "
+    "(Howard, Thornton & Buehrer, 'Timely Target Tracking in Cognitive Radar Networks').",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err_console = Console(stderr=True)
+
+
+def fail(message: str) -> None:
+    """Print a one-line error and exit with status 2."""
+    err_console.print(f"crnsim: error: {message}", highlight=False, markup=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def version_callback(value: bool) -> None:
+    if value:
+        console.print(f"crnsim {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=version_callback, is_eager=True, help="Show the version."
+        ),
+    ] = False,
+) -> None:
+    """crnsim: simulate a cognitive radar network whose fusion center hears C of M nodes."""
+
+
+def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
+    """Scenario from an optional TOML file, with command-line overrides that are not None."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    if config is not None:
+        return Scenario.from_toml(config, **given)
+    return Scenario(**given)
+
+
+def summary_table(title: str, rows: dict[str, dict[str, float]], note: str | None = None) -> Table:
+    """A rich table of summaries, one row per label."""
+    table = Table(title=title, caption=note)
+    table.add_column("policy")
+    cols = [
+        ("mean_error", "mean error (m)", "{:.2f}"),
+        ("frac_under_5m", "tracks < 5 m", "{:.1%}"),
+        ("mean_age", "mean age Δ", "{:.2f}"),
+        ("mean_peak_age", "mean peak age", "{:.2f}"),
+        ("mean_missed", "missed targets", "{:.2f}"),
+    ]
+    for _, header, _ in cols:
+        table.add_column(header, justify="right")
+    for label, s in rows.items():
+        cells = ["–" if math.isnan(s[key]) else fmt.format(s[key]) for key, _, fmt in cols]
+        table.add_row(label, *cells)
+    return table
+
+
+@app.command()
+def run(
+    policy: Annotated[
+        str, typer.Option(help=f"Selection policy: {', '.join(POLICY_NAMES)}.")
+    ] = "aoi",
+    method: Annotated[
+        str | None,
+        typer.Option(
+            help="AoI solver: greedy-matching (default), hungarian, coverage, coverage-greedy, "
+            "additive."
+        ),
+    ] = None,
+    capacity: Annotated[
+        int | None, typer.Option(help="C, nodes polled per update period (default 5).")
+    ] = None,
+    nodes: Annotated[
+        int | None, typer.Option(help="M, number of radar nodes (default 15).")
+    ] = None,
+    n_cpi: Annotated[
+        int | None, typer.Option("--n-cpi", help="Number of CPIs n simulated (default 2000).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed; fixes the run bit for bit.")] = 0,
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            help="TOML file of Scenario fields (p_s = birth_rate, p_o = observe_prob, …)."
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Directory for periods/errors/peaks.parquet and scenario.json."),
+    ] = None,
+    trace: Annotated[
+        bool, typer.Option("--trace", help="Also write per-CPI truth, measurements, tracks, flags.")
+    ] = False,
+) -> None:
+    """Simulate one run and print its summary (mean error, tracks under 5 m, ages, misses)."""
+    from crnsim.io import staged_directory, write_json, write_parquet
+    from crnsim.simulation import simulate
+
+    try:
+        sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
+        pol = make_policy(policy, method)
+    except ConfigError as exc:
+        fail(str(exc))
+    result = simulate(sc, pol, seed=seed, trace=trace)
+    note = None
+    if result.scenario.full_feedback:
+        note = f"C = {result.scenario.capacity} ≥ M = {result.scenario.n_nodes}: full feedback."
+    label = policy if method is None else f"{policy} ({method})"
+    console.print(
+        summary_table(
+            f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity}, "
+            f"{result.scenario.n_cpi} CPIs, {len(result.periods)} update periods, seed {seed}",
+            {label: result.summary()},
+            note,
+        )
+    )
+    if out is None:
+        return
+    with staged_directory(out) as stage:
+        write_parquet(result.periods, stage / "periods.parquet")
+        write_parquet(result.errors, stage / "errors.parquet")
+        write_parquet(result.peaks, stage / "peaks.parquet")
+        write_parquet(result.nodes, stage / "nodes.parquet")
+        write_json(
+            {
+                "crnsim_version": __version__,
+                "policy": policy,
+                "method": method,
+                "seed": seed,
+                "scenario": result.scenario.model_dump(),
+                "summary": result.summary(),
+            },
+            stage / "scenario.json",
+        )
+        if result.trace is not None:
+            for name, table in result.trace.items():
+                write_parquet(table, stage / f"{name}.parquet")
+    console.print(f"wrote {out}")
+
+
+def main() -> None:
+    """Entry point of the ``crnsim`` command."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        err_console.print("crnsim: interrupted")
+        sys.exit(130)
