@@ -182,7 +182,10 @@ class FusionCenter:
         # 7. Fusion of the reports of tracks still open; unknown ids start new tracks.
         keep = ~self.closed[r_id]
         rows, r_node, r_id, r_var = rows[keep], r_node[keep], r_id[keep], r_var[keep]
-        fused_ids, group = np.unique(r_id, return_inverse=True)
+        present = np.zeros(self.n_ids, dtype=bool)  # ids are small integers: no sort needed
+        present[r_id] = True
+        fused_ids = np.flatnonzero(present)
+        group = np.cumsum(present)[r_id] - 1
         started = fused_ids[~self.active[fused_ids]]
         refreshed = fused_ids[self.active[fused_ids]]
         if fused_ids.size:

@@ -85,7 +85,8 @@ def update_stacked(
     resid = z - state[:, :2]
     s = cov[:, 0] + variance
     gain = cov[:, :2] / s[:, None]  # (k_pos, k_vel), the same on both axes
-    state += (gain[:, :, None] * resid[:, None, :]).reshape(-1, 4)
+    state[:, :2] += gain[:, 0:1] * resid
+    state[:, 2:] += gain[:, 1:2] * resid
     cov[:, 2] -= gain[:, 1] * cov[:, 1]
     cov[:, :2] *= (variance / s)[:, None]
     return np.hypot(resid[:, 0], resid[:, 1])

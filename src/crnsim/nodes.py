@@ -137,10 +137,12 @@ def simulate_nodes(
     # --- every measurement, time-major: CPI, then track -------------------------------------
     n_meas = last_measured - started + 1
     track_of = np.repeat(np.arange(n_tracks, dtype=np.intp), n_meas)
-    offset = np.concatenate(([0], np.cumsum(n_meas)[:-1])).astype(np.intp)
+    offset = (np.cumsum(n_meas) - n_meas).astype(np.intp)
     cpi_of = np.arange(track_of.size, dtype=np.intp) - np.repeat(offset, n_meas)
     cpi_of += started[track_of]
-    tm = np.argsort(cpi_of, kind="stable")  # stable: tracks stay ascending within a CPI
+    # Stable, so tracks stay ascending within a CPI; 16-bit keys get numpy's radix sort.
+    keys = cpi_of.astype(np.uint16) if n_cpi <= np.iinfo(np.uint16).max else cpi_of
+    tm = np.argsort(keys, kind="stable")
     track_of, cpi_of = track_of[tm], cpi_of[tm]
     rows = truth.rows_start[tgt[track_of]] + (cpi_of - started[track_of])
     var_of = variance[track_of]

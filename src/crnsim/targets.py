@@ -144,7 +144,7 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
 
     # Rows: one per live CPI, target-major.
     n_rows = np.maximum(last - first + 1, 0)
-    rows_start = np.concatenate(([0], np.cumsum(n_rows)[:-1])).astype(np.intp)
+    rows_start = (np.cumsum(n_rows) - n_rows).astype(np.intp)
     total = int(n_rows.sum())
     target = np.repeat(np.arange(n, dtype=np.intp), n_rows)
     cpi = np.arange(total, dtype=np.intp) - np.repeat(rows_start, n_rows) + first[target]
@@ -179,7 +179,7 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
             keep = cpi <= last[target]
             position, velocity = position[keep], velocity[keep]
             n_rows = np.maximum(last - first + 1, 0)
-            rows_start = np.concatenate(([0], np.cumsum(n_rows)[:-1])).astype(np.intp)
+            rows_start = (np.cumsum(n_rows) - n_rows).astype(np.intp)
 
     return TargetHistory(
         n_cpi=n_cpi,

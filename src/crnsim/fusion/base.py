@@ -46,14 +46,9 @@ class FusionRule(Protocol):
 
 def group_sum(group: IntArray, n_groups: int, values: FloatArray) -> FloatArray:
     """Sum the rows of ``values`` ((R,) or (R, d)) by group: (n_groups,) or (n_groups, d)."""
-    if values.ndim == 1:
-        return np.bincount(group, weights=values, minlength=n_groups).astype(np.float64)
-    return np.column_stack(
-        [
-            np.bincount(group, weights=values[:, i], minlength=n_groups)
-            for i in range(values.shape[1])
-        ]
-    )
+    out = np.zeros((n_groups, *values.shape[1:]))
+    np.add.at(out, group, values)
+    return out
 
 
 def weighted_information_fusion(

@@ -71,13 +71,11 @@ def aoi_weights(view: View) -> tuple[FloatArray, FloatArray]:
     """
     sc = view.scenario
     vis = np.asarray(view.visibility)
-    visible = vis == VISIBLE
-    ages = np.broadcast_to(np.asarray(view.ages, dtype=np.float64), vis.shape)
-    fresh = np.zeros(vis.shape, dtype=np.float64)
-    np.divide(ages, np.asarray(view.variances, dtype=np.float64), out=fresh, where=visible)
+    # Variances are NaN unless VISIBLE, so Δ/σ is NaN exactly where the other cases apply.
+    fresh = np.asarray(view.ages, dtype=np.float64) / np.asarray(view.variances, dtype=np.float64)
     unseen = np.where(vis == NOT_VISIBLE, sc.gamma, sc.beta)
     node_weight = np.where(np.asarray(view.available, dtype=bool), 1.0, sc.alpha)
-    weights = node_weight[:, None] * np.where(visible, fresh, unseen)
+    weights = node_weight[:, None] * np.where(vis == VISIBLE, fresh, unseen)
     return weights, node_weight
 
 
@@ -121,7 +119,7 @@ def solve(
         raise ValueError(f"weights must be a 2-D (nodes, tracks) array, got shape {w.shape}")
     if not np.all(np.isfinite(w)):
         raise ValueError("weights must be finite")
-    n_nodes, n_tracks = w.shape
+    n_nodes, _n_tracks = w.shape
     if node_weight is None:
         nw = np.zeros(n_nodes)
     else:
@@ -130,10 +128,15 @@ def solve(
             raise ValueError(f"node_weight must have shape ({n_nodes},), got {nw.shape}")
     if int(capacity) < 0:
         raise ValueError(f"capacity must be >= 0, got {capacity}")
-    n = min(int(capacity), n_nodes)
+    return _solve(w, int(capacity), method, nw)
+
+
+def _solve(w: FloatArray, capacity: int, method: str, nw: FloatArray) -> IntArray:
+    """:func:`solve` on validated arguments (w finite (M, J), nw (M,), method known)."""
+    n = min(capacity, w.shape[0])
     if n == 0:
         return np.zeros(0, dtype=np.intp)
-    if n_tracks == 0:
+    if w.shape[1] == 0:
         return _priority(nw)[:n]
     return _SOLVERS[method](w, n, nw)
 
@@ -146,8 +149,12 @@ def _priority(node_weight: FloatArray) -> IntArray:
 
 def _fill(chosen: list[int], n: int, node_weight: FloatArray) -> IntArray:
     """``chosen`` followed by the best other nodes by :func:`_priority`, ``n`` in all."""
+    if len(chosen) >= n:
+        return np.asarray(chosen[:n], dtype=np.intp)
     order = _priority(node_weight)
-    rest = order[~np.isin(order, chosen)][: n - len(chosen)]
+    free = np.ones(node_weight.shape[0], dtype=bool)
+    free[chosen] = False
+    rest = order[free[order]][: n - len(chosen)]
     return np.concatenate([np.asarray(chosen, dtype=np.intp), rest]).astype(np.intp)
 
 
@@ -330,5 +337,7 @@ class AoI:
         -------
         (view.capacity,) intp
         """
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
         weights, node_weight = aoi_weights(view)
-        return solve(weights, view.capacity, self.method, node_weight=node_weight)
+        return _solve(weights, view.capacity, self.method, node_weight)

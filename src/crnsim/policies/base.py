@@ -122,7 +122,7 @@ def validate_selection(selected: npt.ArrayLike, view: View, name: str = "policy"
         )
     if arr.size and (arr.min() < 0 or arr.max() >= view.n_nodes):
         raise RuntimeError(f"{name}.select returned a node outside [0, {view.n_nodes})")
-    if np.unique(arr).size != arr.size:
+    if arr.size and np.bincount(arr, minlength=view.n_nodes).max() > 1:
         raise RuntimeError(f"{name}.select returned repeated nodes: {arr.tolist()}")
     return arr
 
