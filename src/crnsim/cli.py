@@ -165,6 +165,76 @@ def run(
     console.print(f"wrote {out}")
 
 
+@app.command()
+def reproduce(
+    runs: Annotated[int, typer.Option(help="Runs per curve.")] = 100,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: all cores).")
+    ] = None,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/paper"),
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+    ] = False,
+    quick: Annotated[
+        bool, typer.Option("--quick", help="4 short runs per curve: checks the pipeline only.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
+) -> None:
+    """Reproduce the paper's six figures, their data, and a report of which claims hold."""
+    from crnsim.reproduce import run_reproduce
+
+    try:
+        res = run_reproduce(out, runs=runs, workers=workers, resume=resume, quick=quick, seed=seed)
+    except ConfigError as exc:
+        fail(str(exc))
+    table = res["table"]
+    rows = {}
+    for (policy, cap), g in table.groupby(["policy", "capacity"], sort=False):
+        rows[f"{policy}, C = {cap}"] = {
+            k: float(g[k].mean())
+            for k in ("mean_error", "frac_under_5m", "mean_age", "mean_peak_age", "mean_missed")
+        }
+    console.print(summary_table(f"crnsim reproduce: {res['runs']} runs per curve", rows))
+    verdicts = res["claims"]["verdict"].value_counts().to_dict()
+    console.print("claims: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
+    console.print(
+        f"wrote {res['out']} ({res['wall_time']:.1f} s on {res['workers']} workers); "
+        f"report: {res['report'][0]}"
+    )
+
+
+@app.command()
+def sweep(
+    file: Annotated[
+        Path, typer.Argument(help="Sweep file (TOML): runs, seed, policies, [scenario], [grid].")
+    ],
+    out: Annotated[
+        Path | None, typer.Option(help="Output directory (default results/<stem>).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: all cores).")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+    ] = False,
+) -> None:
+    """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
+    from crnsim.experiments import load_sweep
+    from crnsim.sweep import run_sweep
+
+    try:
+        grid = load_sweep(file)
+        if workers is not None and workers < 1:
+            raise ConfigError(f"--workers must be at least 1, got {workers}")
+        res = run_sweep(grid, out or Path("results") / file.stem, workers=workers, resume=resume)
+    except ConfigError as exc:
+        fail(str(exc))
+    console.print(
+        summary_table(f"crnsim sweep {file.name}: {grid.runs} runs per point", res["summary"])
+    )
+    console.print(f"wrote {res['out']}")
+
+
 def main() -> None:
     """Entry point of the ``crnsim`` command."""
     try:

@@ -113,13 +113,34 @@ def simulate(
     trace
         Also keep per-CPI tables of truth, measurements, node tracks and flags.
     """
-    sc = scenario if scenario is not None else Scenario()
-    pol: Any = make_policy(policy) if isinstance(policy, str) else policy
-    if isinstance(pol, Full):
-        sc = sc.replace(capacity=sc.n_nodes)
+    sc, pol = prepare(scenario if scenario is not None else Scenario(), policy)
     rng = streams(seed)
     truth, history = simulate_network(sc, rng, trace=trace)
     return run_fusion_center(sc, truth, history, pol, rng["policy"], seed=seed, trace=trace)
+
+
+def prepare(scenario: Scenario, policy: str | Policy) -> tuple[Scenario, Any]:
+    """The policy object for ``policy``, and the scenario it runs with (C = M for ``full``)."""
+    pol: Any = make_policy(policy) if isinstance(policy, str) else policy
+    if isinstance(pol, Full):
+        scenario = scenario.replace(capacity=scenario.n_nodes)
+    return scenario, pol
+
+
+#: Scenario fields that only the fusion center and the policy read; every other field shapes
+#: the policy-independent network (truth, schedule, nodes).
+FC_FIELDS = frozenset(
+    {
+        "capacity",
+        "alpha",
+        "beta",
+        "gamma",
+        "fusion",
+        "age_unit",
+        "between_updates",
+        "report_variance",
+    }
+)
 
 
 def simulate_network(

@@ -1,0 +1,5 @@
+"""``python -m crnsim``: the command line."""
+
+from crnsim.cli import main
+
+main()

@@ -1,0 +1,45 @@
+"""``crnsim sweep``: any grid a user declares, its per-run table and its plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from crnsim.experiments import METRICS, Grid, run_grid
+from crnsim.figures import age_figure, ecdf_figure, save_figure
+from crnsim.io import write_parquet
+from crnsim.reproduce import ecdf_table, series_table
+
+
+def combo_label(row: pd.Series, fields: list[str]) -> str:
+    """'capacity=2, aoi' for one row of a sweep table."""
+    return ", ".join([*(f"{f}={row[f]}" for f in fields), str(row["policy"])])
+
+
+def run_sweep(
+    grid: Grid,
+    out: Path,
+    *,
+    workers: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run ``grid``; write ``runs.parquet``, ``ecdf.{png,pdf,parquet}`` and ``age.*``."""
+    table = run_grid(grid, out=out, workers=workers, resume=resume, progress=progress)
+    fields = sorted({k for p in grid.points for k in p})
+    table["combo"] = [combo_label(r, fields) for _, r in table.iterrows()]
+    out = Path(out)
+    write_parquet(table[[*fields, "policy", "run", "seed", *METRICS]], out / "runs.parquet")
+    ecdf = ecdf_table(table, "combo")
+    ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
+    write_parquet(ecdf, out / "ecdf.parquet")
+    write_parquet(ages, out / "age.parquet")
+    save_figure(ecdf_figure(ecdf, "combo", title=f"{grid.runs} runs per line"), out, "ecdf")
+    save_figure(age_figure(ages, "combo", title="Mean age of active tracks"), out, "age")
+    summary = {
+        label: {k: float(g[k].mean()) for k in METRICS}
+        for label, g in table.groupby("combo", sort=False)
+    }
+    return {"out": out, "summary": summary, "table": table}

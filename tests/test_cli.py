@@ -1,0 +1,157 @@
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from crnsim.cli import app
+
+runner = CliRunner()
+
+
+def run(*args):
+    return runner.invoke(app, list(args))
+
+
+def test_run_prints_a_summary_and_writes_tables(tmp_path):
+    out = tmp_path / "o"
+    res = run("run", "--n-cpi", "200", "--seed", "2", "--out", str(out), "--trace")
+    assert res.exit_code == 0, res.output
+    assert "mean error" in res.output and "tracks < 5" in res.output
+    for name in (
+        "periods",
+        "errors",
+        "peaks",
+        "nodes",
+        "truth",
+        "measurements",
+        "node_tracks",
+        "flags",
+    ):
+        assert (out / f"{name}.parquet").is_file()
+    meta = json.loads((out / "scenario.json").read_text())
+    assert meta["seed"] == 2 and meta["scenario"]["n_cpi"] == 200
+    periods = pd.read_parquet(out / "periods.parquet")
+    assert {
+        "t",
+        "cpi",
+        "n_targets",
+        "n_tracks",
+        "n_missed",
+        "mean_age",
+        "n_available",
+        "selected",
+    } <= set(periods.columns)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left
+
+
+def test_full_feedback_is_said():
+    res = run("run", "--n-cpi", "100", "--capacity", "20")
+    assert res.exit_code == 0 and "full feedback" in res.output
+
+
+def test_options_and_config(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("observe_prob = 0.5\nfusion = 'information'\nn_cpi = 150\n")
+    res = run(
+        "run",
+        "--config",
+        str(cfg),
+        "--policy",
+        "aoi",
+        "--method",
+        "hungarian",
+        "--nodes",
+        "6",
+        "--capacity",
+        "2",
+    )
+    assert res.exit_code == 0, res.output
+    assert "M = 6, C = 2, 150 CPIs" in res.output.replace("\n", " ")
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--capacity", "0"], "capacity"),
+        (["--nodes", "0"], "n_nodes"),
+        (["--n-cpi", "-3"], "n_cpi"),
+        (["--policy", "nope"], "nope"),
+        (["--method", "nope"], "nope"),
+        (["--policy", "ucb", "--method", "hungarian"], "method"),
+        (["--config", "/no/such.toml"], "such.toml"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, args, needle):
+    out = tmp_path / "out"
+    res = run("run", *args, "--out", str(out))
+    assert res.exit_code == 2
+    lines = [line for line in res.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and needle in lines[0], res.output
+    assert "Traceback" not in res.output
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ("observe_prob = 1.5\n", "observe_prob"),
+        ("bogus = 1\n", "bogus"),
+        ("speed_min = 9\n", "speed_min"),
+        ("capacity = \n", "malformed"),
+        ("retire_prob = -0.1\n", "retire_prob"),
+    ],
+)
+def test_bad_config_file(tmp_path, text, needle):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    res = run("run", "--config", str(cfg))
+    assert res.exit_code == 2
+    assert "bad.toml" in res.output and needle in res.output
+
+
+def test_unreadable_config(tmp_path):
+    d = tmp_path / "dir.toml"
+    d.mkdir()
+    res = run("run", "--config", str(d))
+    assert res.exit_code == 2 and "dir.toml" in res.output
+
+
+def test_bad_sweep_file(tmp_path):
+    s = tmp_path / "s.toml"
+    s.write_text("runs = 2\n[grid]\ncapacity = [0]\n")
+    out = tmp_path / "out"
+    res = run("sweep", str(s), "--out", str(out))
+    assert res.exit_code == 2 and "grid.capacity" in res.output
+    assert not out.exists()
+
+
+def test_sweep_writes_runs_and_plots(tmp_path):
+    s = tmp_path / "s.toml"
+    s.write_text(
+        'runs = 2\nseed = 1\npolicies = ["aoi", "random"]\n[scenario]\nn_cpi = 200\n'
+        "[grid]\ncapacity = [2, 5]\n"
+    )
+    out = tmp_path / "out"
+    res = run("sweep", str(s), "--out", str(out), "--workers", "1")
+    assert res.exit_code == 0, res.output
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert len(runs) == 8
+    assert {"capacity", "policy", "run", "seed", "mean_error", "mean_peak_age"} <= set(runs)
+    for stem in ("ecdf", "age"):
+        assert (out / f"{stem}.png").is_file() and (out / f"{stem}.pdf").is_file()
+
+
+def test_reproduce_bad_runs_exit_2(tmp_path):
+    res = run("reproduce", "--runs", "0", "--out", str(tmp_path / "r"))
+    assert res.exit_code == 2 and "runs" in res.output
+    assert not (tmp_path / "r").exists()
+
+
+def test_module_entry_point_and_version():
+    res = subprocess.run(
+        [sys.executable, "-m", "crnsim", "--version"], capture_output=True, text=True, check=True
+    )
+    assert res.stdout.startswith("crnsim ")

@@ -1,0 +1,95 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pandas as pd
+import pytest
+
+import crnsim
+from crnsim.errors import ConfigError
+from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid, run_seed
+
+
+def small_grid(runs=3):
+    return Grid(
+        crnsim.Scenario(n_cpi=250),
+        [{"capacity": 2}, {"capacity": 5}],
+        ["aoi", "random"],
+        runs=runs,
+        seed=7,
+    )
+
+
+def test_rows_reproduce_simulate_exactly():
+    df = run_grid(small_grid(), workers=1, progress=False)
+    assert len(df) == 12
+    row = df[(df.capacity == 5) & (df.policy == "random") & (df.run == 2)].iloc[0]
+    r = crnsim.simulate(crnsim.Scenario(n_cpi=250, capacity=5), "random", seed=int(row.seed))
+    assert r.summary()["mean_error"] == row.mean_error
+    assert row.seed == run_seed(7, 2)
+
+
+def test_one_network_per_run_when_only_fc_fields_vary():
+    tasks = make_tasks(small_grid(runs=2))
+    assert len(tasks) == 2 and len(tasks[0].members) == 4
+
+
+def test_workers_and_executors_do_not_change_results(tmp_path):
+    serial = run_grid(small_grid(), workers=1, progress=False)
+    procs = run_grid(small_grid(), workers=2, progress=False)
+    with ThreadPoolExecutor(2) as pool:
+        threads = run_grid(small_grid(), executor=pool, progress=False, out=tmp_path)
+    pd.testing.assert_frame_equal(serial, procs)
+    pd.testing.assert_frame_equal(serial, threads)
+
+
+def test_resume_skips_finished_tasks_and_gives_the_same_table(tmp_path):
+    full = run_grid(small_grid(), out=tmp_path / "a", workers=1, progress=False)
+    calls = []
+    run_grid(small_grid(runs=1), out=tmp_path / "b", workers=1, progress=False)
+    resumed = run_grid(
+        small_grid(),
+        out=tmp_path / "b",
+        workers=1,
+        progress=False,
+        resume=True,
+        on_result=lambda task, _: calls.append(task.run),
+    )
+    assert sorted(calls) == [1, 2]  # run 0 was stored; a different grid fingerprint...
+    pd.testing.assert_frame_equal(full, resumed)
+
+
+def test_resume_refuses_a_different_grid(tmp_path):
+    run_grid(small_grid(runs=1), out=tmp_path, workers=1, progress=False)
+    other = Grid(crnsim.Scenario(n_cpi=99), [{"capacity": 2}], ["aoi"], runs=1)
+    with pytest.raises(ConfigError, match="different grid"):
+        run_grid(other, out=tmp_path, workers=1, progress=False, resume=True)
+
+
+@pytest.mark.slow
+def test_killed_sweep_resumes_to_the_same_table(tmp_path):
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(
+        'runs = 12\nseed = 3\npolicies = ["aoi", "ucb"]\n[scenario]\nn_cpi = 1500\n'
+        "[grid]\ncapacity = [2, 5]\n"
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "crnsim", "sweep", str(sweep), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    store = out / ".store"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(store.glob("g*.parquet"))) < 3:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(store.glob("g*.parquet")))
+    assert 3 <= done < 12
+    assert not list(store.glob(".*.tmp"))  # nothing half-written survives as a result
+    subprocess.run([*cmd, "--resume"], check=True, capture_output=True)
+    uninterrupted = run_grid(load_sweep(sweep), workers=1, progress=False)
+    got = pd.read_parquet(out / "runs.parquet")
+    cols = ["capacity", "policy", "run", "seed", "mean_error", "mean_age", "mean_peak_age"]
+    pd.testing.assert_frame_equal(got[cols], uninterrupted[cols])
