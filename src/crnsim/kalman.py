@@ -41,8 +41,16 @@ def covariance_transition(dt: float, q: float) -> tuple[FloatArray, FloatArray]:
     return a, noise
 
 
+def noise_terms(dt: float, q: float) -> tuple[float, float, float]:
+    """(q·dt⁴/4, q·dt³/2, q·dt²): the factored Q, computed once for every path."""
+    return q * dt**4 / 4.0, q * dt**3 / 2.0, q * dt**2
+
+
 def predict(state: FloatArray, cov: FloatArray, dt: float, q: float, steps: int = 1) -> None:
     """Predict tracks ``steps`` CPIs ahead, in place.
+
+    The arithmetic is elementwise and in a fixed order, the same as in the compiled
+    kernel, so that both give bit-identical results.
 
     Parameters
     ----------
@@ -55,10 +63,22 @@ def predict(state: FloatArray, cov: FloatArray, dt: float, q: float, steps: int 
     steps
         Number of CPIs.
     """
-    state[:, :2] += state[:, 2:] * (dt * steps)
-    a, noise = covariance_transition(dt, q)
+    terms = noise_terms(dt, q)
     for _ in range(steps):
-        cov[:] = cov @ a + noise
+        predict_terms(state, cov, dt, *terms)
+
+
+def predict_terms(
+    state: FloatArray, cov: FloatArray, dt: float, qpp: float, qpv: float, qvv: float
+) -> None:
+    """One CPI of :func:`predict`, with the factored Q given as (q_pp, q_pv, q_vv)."""
+    state[:, :2] += dt * state[:, 2:]
+    pp, pv, vv = cov[:, 0], cov[:, 1], cov[:, 2]
+    new_pp = pp + (2.0 * dt) * pv + (dt * dt) * vv + qpp
+    new_pv = pv + dt * vv + qpv
+    cov[:, 2] = vv + qvv
+    cov[:, 1] = new_pv
+    cov[:, 0] = new_pp
 
 
 def update_stacked(
@@ -83,13 +103,17 @@ def update_stacked(
         Innovation magnitudes ‖z − H·x_pred‖.
     """
     resid = z - state[:, :2]
-    s = cov[:, 0] + variance
-    gain = cov[:, :2] / s[:, None]  # (k_pos, k_vel), the same on both axes
-    state[:, :2] += gain[:, 0:1] * resid
-    state[:, 2:] += gain[:, 1:2] * resid
-    cov[:, 2] -= gain[:, 1] * cov[:, 1]
-    cov[:, :2] *= (variance / s)[:, None]
-    return np.hypot(resid[:, 0], resid[:, 1])
+    pp, pv = cov[:, 0], cov[:, 1]
+    s = pp + variance
+    k_pos = pp / s  # the gain, the same on both axes
+    k_vel = pv / s
+    state[:, :2] += k_pos[:, None] * resid
+    state[:, 2:] += k_vel[:, None] * resid
+    cov[:, 2] -= k_vel * pv
+    shrink = variance / s
+    cov[:, 1] = pv * shrink
+    cov[:, 0] = pp * shrink
+    return np.sqrt(resid[:, 0] * resid[:, 0] + resid[:, 1] * resid[:, 1])
 
 
 def covariance_matrix(cov: FloatArray) -> FloatArray:

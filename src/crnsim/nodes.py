@@ -19,7 +19,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from crnsim import kalman
+from crnsim import _kernels, kalman
+from crnsim.errors import ConfigError
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory
 
@@ -104,6 +105,7 @@ def simulate_nodes(
     rng: np.random.Generator,
     *,
     trace: bool = False,
+    engine: str = "auto",
 ) -> NodeHistory:
     """Run every node for the whole run.
 
@@ -119,6 +121,10 @@ def simulate_nodes(
         The measurement-noise stream.
     trace
         Also keep per-CPI tables of measurements and node tracks.
+    engine
+        ``"numpy"`` (the reference), ``"numba"`` (the compiled kernel, extra
+        ``crnsim[fast]``) or ``"auto"`` (numba if installed). Both give bit-identical
+        results; a trace always uses the numpy path.
     """
     sc = scenario
     n_cpi, m, dt = sc.n_cpi, sc.n_nodes, sc.dt
@@ -158,44 +164,38 @@ def simulate_nodes(
 
     # Tracks begun before CPI n are rows [0, begun[n]); within CPI n's measurements the
     # initiations come last (they are the highest-numbered tracks), so the updates are
-    # the first ``meas_start[n] … update_end[n]`` rows.
-    begun = np.searchsorted(started, np.arange(n_cpi), side="left")
-    update_end = meas_start[1:] - np.diff(np.searchsorted(started, np.arange(n_cpi + 1), "left"))
-    transition = kalman.transition(dt).T
-    cov_transition, cov_noise = kalman.covariance_transition(dt, sc.process_noise)
+    # rows ``meas_start[n] … update_end[n] − 1``.
+    first_of = np.searchsorted(started, np.arange(n_cpi + 1), side="left")
+    begun = first_of[:-1].astype(np.intp)
+    update_end = (meas_start[1:] - np.diff(first_of)).astype(np.intp)
 
+    # --- which tracks each update period's snapshot holds: started ≤ u < retired ------------
     update_cpis = np.flatnonzero(is_update).astype(np.intp)
-    snap_offsets = [0]
-    snap_track: list[IntArray] = []
-    snap_state: list[FloatArray] = []
-    snap_cov: list[FloatArray] = []
-    traced: list[pd.DataFrame] = []
+    lo = np.searchsorted(update_cpis, started, side="left")
+    hi = np.searchsorted(update_cpis, retired, side="left")
+    n_snap = np.maximum(hi - lo, 0)
+    snap_track = np.repeat(np.arange(n_tracks, dtype=np.intp), n_snap)
+    snap_period = np.arange(snap_track.size) - np.repeat(np.cumsum(n_snap) - n_snap, n_snap)
+    snap_period += np.repeat(lo, n_snap)
+    order_keys = snap_period.astype(np.uint16) if update_cpis.size < 2**16 else snap_period
+    by_period = np.argsort(order_keys, kind="stable")  # tracks stay ascending within one
+    snap_track, snap_period = snap_track[by_period], snap_period[by_period]
+    snap_offsets = np.searchsorted(snap_period, np.arange(update_cpis.size + 1)).astype(np.intp)
+    snap_state = np.empty((snap_track.size, 4))
+    snap_cov = np.empty((snap_track.size, 3))
 
-    lo_list, hi_list, begun_list = meas_start[:-1].tolist(), update_end.tolist(), begun.tolist()
-    for n in range(n_cpi):
-        h = begun_list[n]
-        if h:
-            state[:h] = state[:h] @ transition
-            cov[:h] = cov[:h] @ cov_transition + cov_noise
-        lo, hi = lo_list[n], hi_list[n]
-        if hi > lo:
-            idx = track_of[lo:hi]
-            x, p = state[idx], cov[idx]
-            innovation[lo:hi] = kalman.update_stacked(x, p, z[lo:hi], var_of[lo:hi])
-            state[idx], cov[idx] = x, p
-        if is_update[n] or trace:
-            held = np.flatnonzero(retired[: begun_list[n + 1] if n + 1 < n_cpi else n_tracks] > n)
-            if is_update[n]:
-                snap_track.append(held)
-                snap_state.append(state[held])
-                snap_cov.append(cov[held])
-                snap_offsets.append(snap_offsets[-1] + held.size)
-            if trace:
-                traced.append(
-                    _trace_rows(
-                        n, held, node, tgt, state, innovation, track_of, lo, meas_start[n + 1]
-                    )
-                )
+    loop_args = (
+        state, cov, track_of, z, var_of, meas_start, update_end, begun, is_update,
+        snap_offsets, snap_track, dt, *kalman.noise_terms(dt, sc.process_noise),
+        innovation, snap_state, snap_cov,
+    )  # fmt: skip
+    traced: list[pd.DataFrame] = []
+    if use_kernel(engine) and not trace:
+        _kernels.filter_loop(*loop_args)
+    else:
+        _filter_loop_numpy(
+            *loop_args, trace=traced if trace else None, node=node, tgt=tgt, retired=retired
+        )
 
     # --- interesting CPIs: an initiation, a retirement, or a large innovation ---------------
     interesting = np.zeros((n_cpi, m), dtype=bool)
@@ -205,7 +205,6 @@ def simulate_nodes(
     big = innovation >= sc.flag_threshold  # NaN (initiations) compares False
     interesting[cpi_of[big], node[track_of[big]]] = True
 
-    states = np.concatenate(snap_state) if snap_state else np.zeros((0, 4))
     history_trace = None
     if trace:
         history_trace = {
@@ -232,13 +231,84 @@ def simulate_nodes(
         retired=retired,
         interesting=interesting,
         update_cpis=update_cpis,
-        snapshot_offsets=np.asarray(snap_offsets, dtype=np.intp),
-        snap_track=np.concatenate(snap_track) if snap_track else np.zeros(0, np.intp),
-        snap_pos=states[:, :2].copy(),
-        snap_vel=states[:, 2:].copy(),
-        snap_cov=np.concatenate(snap_cov) if snap_cov else np.zeros((0, 3)),
+        snapshot_offsets=snap_offsets,
+        snap_track=snap_track,
+        snap_pos=snap_state[:, :2].copy(),
+        snap_vel=snap_state[:, 2:].copy(),
+        snap_cov=snap_cov,
         trace=history_trace,
     )
+
+
+ENGINES = ("auto", "numpy", "numba")
+
+
+def use_kernel(engine: str) -> bool:
+    """Whether ``engine`` selects the compiled kernel; raise ConfigError if unavailable."""
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
+    if engine == "numba" and not _kernels.AVAILABLE:
+        raise ConfigError("engine 'numba' needs the extra: pip install 'crnsim[fast]'")
+    return engine == "numba" or (engine == "auto" and _kernels.AVAILABLE)
+
+
+def _filter_loop_numpy(
+    state: FloatArray,
+    cov: FloatArray,
+    track_of: IntArray,
+    z: FloatArray,
+    var_of: FloatArray,
+    meas_start: IntArray,
+    update_end: IntArray,
+    begun: IntArray,
+    is_update: BoolArray,
+    snap_offsets: IntArray,
+    snap_track: IntArray,
+    dt: float,
+    qpp: float,
+    qpv: float,
+    qvv: float,
+    innovation: FloatArray,
+    snap_state: FloatArray,
+    snap_cov: FloatArray,
+    *,
+    trace: list[pd.DataFrame] | None,
+    node: IntArray,
+    tgt: IntArray,
+    retired: IntArray,
+) -> None:
+    """The node filters of a whole run, CPI by CPI, on stacked rows (the reference path).
+
+    Tracks ``[0, begun[n])`` are predicted in CPI n; measurement rows
+    ``meas_start[n] … update_end[n] − 1`` update their tracks; after an update CPI the
+    snapshot rows of that period copy the held tracks' states. Writes ``innovation``,
+    ``snap_state`` and ``snap_cov`` in place.
+    """
+    lo_list, hi_list, begun_list = meas_start[:-1].tolist(), update_end.tolist(), begun.tolist()
+    n_cpi = len(begun_list)
+    i = 0
+    for n in range(n_cpi):
+        h = begun_list[n]
+        if h:
+            kalman.predict_terms(state[:h], cov[:h], dt, qpp, qpv, qvv)
+        lo, hi = lo_list[n], hi_list[n]
+        if hi > lo:
+            idx = track_of[lo:hi]
+            x, p = state[idx], cov[idx]
+            innovation[lo:hi] = kalman.update_stacked(x, p, z[lo:hi], var_of[lo:hi])
+            state[idx], cov[idx] = x, p
+        if is_update[n]:
+            rows = slice(int(snap_offsets[i]), int(snap_offsets[i + 1]))
+            snap_state[rows] = state[snap_track[rows]]
+            snap_cov[rows] = cov[snap_track[rows]]
+            i += 1
+        if trace is not None:
+            held = np.flatnonzero(retired[: begun_list[n + 1] if n + 1 < n_cpi else None] > n)
+            trace.append(
+                _trace_rows(
+                    n, held, node, tgt, state, innovation, track_of, lo, int(meas_start[n + 1])
+                )
+            )
 
 
 def _trace_rows(

@@ -98,6 +98,7 @@ def simulate(
     policy: str | Policy = "aoi",
     seed: int = 0,
     trace: bool = False,
+    engine: str = "auto",
 ) -> RunResult:
     """Simulate one run of the network.
 
@@ -112,10 +113,13 @@ def simulate(
         Fixes the run bit for bit.
     trace
         Also keep per-CPI tables of truth, measurements, node tracks and flags.
+    engine
+        Node-filter engine: ``"auto"`` (numba if installed), ``"numpy"`` or ``"numba"``.
+        All give bit-identical results.
     """
     sc, pol = prepare(scenario if scenario is not None else Scenario(), policy)
     rng = streams(seed)
-    truth, history = simulate_network(sc, rng, trace=trace)
+    truth, history = simulate_network(sc, rng, trace=trace, engine=engine)
     return run_fusion_center(sc, truth, history, pol, rng["policy"], seed=seed, trace=trace)
 
 
@@ -144,7 +148,11 @@ FC_FIELDS = frozenset(
 
 
 def simulate_network(
-    scenario: Scenario, rng: dict[str, np.random.Generator], *, trace: bool = False
+    scenario: Scenario,
+    rng: dict[str, np.random.Generator],
+    *,
+    trace: bool = False,
+    engine: str = "auto",
 ) -> tuple[TargetHistory, NodeHistory]:
     """The policy-independent part of a run: ground truth, update schedule and nodes.
 
@@ -153,7 +161,7 @@ def simulate_network(
     """
     truth = simulate_targets(scenario, rng["scene"])
     is_update = rng["schedule"].random(scenario.n_cpi) < scenario.update_prob
-    history = simulate_nodes(scenario, truth, is_update, rng["noise"], trace=trace)
+    history = simulate_nodes(scenario, truth, is_update, rng["noise"], trace=trace, engine=engine)
     return truth, history
 
 
