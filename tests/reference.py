@@ -161,6 +161,7 @@ def fusion_center_literal(
                     for kk in range(m):
                         table.pop((kk, j), None)
                         reported_var.pop((kk, j), None)
+        known = set(active)  # after retirement, before this period's new tracks
         # Fusion.
         by_id: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         for k in selected:
@@ -177,7 +178,7 @@ def fusion_center_literal(
                 active[j] = {"state": fused[0], "cov": fused[1], "age": 1.0, "fresh": True}
         # Table.
         for k in selected:
-            for j in active:
+            for j in known:
                 table[(k, j)] = NOT_VISIBLE
                 reported_var.pop((k, j), None)
             for j, _, _, var in reports[k]:

@@ -142,6 +142,11 @@ def test_invariants(kw, policy, method, seed):
     assert (seen["cpi"].to_numpy() >= first_meas.reindex(seen["track_id"]).to_numpy()).all()
     if sc.age_unit == "update":
         assert (r.errors["age"] <= r.errors["t"]).all()
+    # Every node's track of one target retires in the same CPI, so no node reports a track
+    # the FC has already retired (the FC ignores such reports; MODEL.md's step 7 would
+    # otherwise restart them).
+    last = r.trace["node_tracks"].groupby(["target_id", "node"])["cpi"].max()
+    assert (last.groupby("target_id").nunique() == 1).all()
 
 
 def test_streams_are_independent_children_of_one_seed():

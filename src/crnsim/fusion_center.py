@@ -50,6 +50,8 @@ class Update:
     n_reports: int
     n_started: int
     n_retired: int
+    n_ignored: int = 0
+    """Report rows of tracks the FC had already retired (ignored; 0 in this model)."""
 
 
 class FusionCenter:
@@ -179,8 +181,13 @@ class FusionCenter:
             self.visibility[:, dropped] = UNKNOWN
             self.variances[:, dropped] = np.nan
 
+        # 5. (written below) Ñ_k,FC covers the tracks active before this period's new ones:
+        # a track another node starts now stays UNKNOWN for node k, as in MODEL.md's order.
+        known_ids = ids[self.active[ids]]
+
         # 7. Fusion of the reports of tracks still open; unknown ids start new tracks.
         keep = ~self.closed[r_id]
+        n_ignored = int(keep.size - keep.sum())
         rows, r_node, r_id, r_var = rows[keep], r_node[keep], r_id[keep], r_var[keep]
         present = np.zeros(self.n_ids, dtype=bool)  # ids are small integers: no sort needed
         present[r_id] = True
@@ -200,10 +207,10 @@ class FusionCenter:
             self.cov[fused_ids] = cov
         self.active[started] = True
 
-        # 5. The visibility table of the selected nodes over the FC's tracks.
+        # 5. The visibility table: 𝒩_k,FC ← what node k reported, Ñ_k,FC ← the rest.
         self.active_ids = np.flatnonzero(self.active[: self.n_ids])
-        self.visibility[np.ix_(sel_rows, self.active_ids)] = NOT_VISIBLE
-        self.variances[np.ix_(sel_rows, self.active_ids)] = np.nan
+        self.visibility[np.ix_(sel_rows, known_ids)] = NOT_VISIBLE
+        self.variances[np.ix_(sel_rows, known_ids)] = np.nan
         self.visibility[r_node, r_id] = VISIBLE
         self.variances[r_node, r_id] = r_var
 
@@ -242,4 +249,5 @@ class FusionCenter:
             n_reports=int(rows.size),
             n_started=int(started.size),
             n_retired=int(dropped.size),
+            n_ignored=n_ignored,
         )

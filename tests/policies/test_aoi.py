@@ -333,3 +333,18 @@ def test_enumeration_and_milp_agree(w: np.ndarray, c: int) -> None:
     # the MILP's tie-breaking bonus may cost at most n·ε, ε = 1e-6·max(1, max|W|)
     slack = n * 1e-6 * max(1.0, float(np.abs(w).max())) + 1e-9
     assert by_enum - slack <= by_milp <= by_enum + 1e-9
+
+
+def test_incremented_age_reading_adds_one_to_every_age():
+    from crnsim.policies.base import random_view
+
+    view = random_view(np.random.default_rng(3), n_nodes=5, n_tracks=6, capacity=2)
+    w0, _ = aoi_weights(view)
+    w1, _ = aoi_weights(view, age_offset=1.0)
+    vis = view.visibility == 1
+    scale = np.where(view.available, 1.0, view.scenario.alpha)[:, None]
+    np.testing.assert_allclose((w1 - w0)[vis], (scale / view.variances)[vis])
+    np.testing.assert_array_equal(w1[~vis], w0[~vis])
+    assert AoI(age="incremented").select(view, np.random.default_rng(0)).size == 2
+    with pytest.raises(ConfigError, match="age"):
+        AoI(age="older").select(view, np.random.default_rng(0))

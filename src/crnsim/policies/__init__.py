@@ -6,7 +6,7 @@ from typing import Any
 
 from crnsim.errors import ConfigError
 from crnsim.policies import aoi
-from crnsim.policies.aoi import METHODS, AoI, aoi_weights, solve
+from crnsim.policies.aoi import AGES, METHODS, AoI, aoi_weights, solve
 from crnsim.policies.base import (
     NOT_VISIBLE,
     UNKNOWN,
@@ -27,7 +27,7 @@ from crnsim.policies.ucb import UCB, check_ucb_options
 POLICY_NAMES = ("aoi", "ucb", "random", "round-robin", "full")
 
 _OPTIONS: dict[str, tuple[str, ...]] = {
-    "aoi": (),
+    "aoi": ("age",),
     "ucb": ("c", "reward"),
     "random": (),
     "round-robin": (),
@@ -65,7 +65,12 @@ def make_policy(name: str, method: str | None = None, **options: Any) -> Policy:
         chosen = "greedy-matching" if method is None else method
         if chosen not in METHODS:
             raise ConfigError(f"unknown method {chosen!r} (choose from {', '.join(METHODS)})")
-        return AoI(method=chosen)
+        age = options.get("age", "previous")
+        if age not in AGES:
+            raise ConfigError(
+                f"unknown age {age!r} for policy 'aoi' (choose from {', '.join(AGES)})"
+            )
+        return AoI(method=chosen, age=age)
     if name == "ucb":
         ucb = UCB(**options)
         check_ucb_options(ucb.c, ucb.reward)

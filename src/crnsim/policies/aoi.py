@@ -53,7 +53,11 @@ _MAX_COMBINATIONS = 20_000
 _MAX_ENUMERATION_WORK = 5_000_000
 
 
-def aoi_weights(view: View) -> tuple[FloatArray, FloatArray]:
+#: Readings of Δ_j[t] in the AoI weights (see :class:`AoI`).
+AGES = ("previous", "incremented")
+
+
+def aoi_weights(view: View, age_offset: float = 0.0) -> tuple[FloatArray, FloatArray]:
     """The track-sensitive AoI weights of a view.
 
     Parameters
@@ -61,6 +65,8 @@ def aoi_weights(view: View) -> tuple[FloatArray, FloatArray]:
     view : View
         The FC's knowledge at the start of the update period; α, β, γ are read from
         ``view.scenario``.
+    age_offset : float
+        Added to the view's ages Δ_j[t − 1] before use (1 for the "incremented" reading).
 
     Returns
     -------
@@ -72,7 +78,10 @@ def aoi_weights(view: View) -> tuple[FloatArray, FloatArray]:
     sc = view.scenario
     vis = np.asarray(view.visibility)
     # Variances are NaN unless VISIBLE, so Δ/σ is NaN exactly where the other cases apply.
-    fresh = np.asarray(view.ages, dtype=np.float64) / np.asarray(view.variances, dtype=np.float64)
+    ages = np.asarray(view.ages, dtype=np.float64)
+    if age_offset:
+        ages = ages + age_offset
+    fresh = ages / np.asarray(view.variances, dtype=np.float64)
     unseen = np.where(vis == NOT_VISIBLE, sc.gamma, sc.beta)
     node_weight = np.where(np.asarray(view.available, dtype=bool), 1.0, sc.alpha)
     weights = node_weight[:, None] * np.where(vis == VISIBLE, fresh, unseen)
@@ -322,13 +331,19 @@ class AoI:
     method : str
         How to solve the selection from the weights: one of :data:`METHODS`. Validated
         when selecting (and by :func:`crnsim.policies.make_policy`).
+    age : {"previous", "incremented"}
+        Which age stands for Δ_j[t] in F_kj = Δ_j[t]/σ_kj, since the selection happens
+        before step 8 computes it: ``"previous"`` (default) uses Δ_j[t − 1], the age the FC
+        holds; ``"incremented"`` uses Δ_j[t − 1] + 1, the age the track reaches at t if it
+        is not updated.
     """
 
-    def __init__(self, method: str = "greedy-matching") -> None:
+    def __init__(self, method: str = "greedy-matching", age: str = "previous") -> None:
         self.method = method
+        self.age = age
 
     def __repr__(self) -> str:
-        return f"AoI(method={self.method!r})"
+        return f"AoI(method={self.method!r}, age={self.age!r})"
 
     def select(self, view: View, rng: np.random.Generator) -> IntArray:
         """Select ``view.capacity`` nodes by the AoI weights; ``rng`` is unused.
@@ -339,5 +354,9 @@ class AoI:
         """
         if self.method not in METHODS:
             raise ConfigError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
-        weights, node_weight = aoi_weights(view)
+        if self.age not in AGES:
+            raise ConfigError(f"unknown age {self.age!r} (choose from {', '.join(AGES)})")
+        weights, node_weight = aoi_weights(
+            view, age_offset=1.0 if self.age == "incremented" else 0.0
+        )
         return _solve(weights, view.capacity, self.method, node_weight)
