@@ -7,6 +7,7 @@ all age resets of all tracks (Eq. PAoI).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,96 +18,163 @@ from crnsim.fusion_center import FusionCenter, Update
 from crnsim.targets import TargetHistory
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+BoolArray = npt.NDArray[np.bool_]
 
 #: Threshold (m) of the summary ``frac_under_5m``.
 SUMMARY_THRESHOLD = 5.0
 
 
+@dataclass
+class RawRecord:
+    """What one run's fusion center recorded, before any reduction.
+
+    Every table of :class:`crnsim.RunResult` is built from this by :func:`build_tables`, the
+    same way whichever engine filled it, so the tables are bit-identical across engines.
+
+    Attributes
+    ----------
+    cpi : (U,) int
+        CPI of each update period t = 1 … U.
+    selected : (U, C) int
+        Nodes selected in each period, in the policy's order.
+    available : (U, M) bool
+        The availability set of each period.
+    counts : (U, 4) int
+        Per period: reports, tracks started, tracks retired, ignored reports.
+    track_period, track_id : (A,) int
+        One row per (period, active FC track) after step 8: period index (0-based), id.
+    track_age : (A,) float
+        Δ_j[t] of that track.
+    track_pos : (A, 2) float
+        The FC's position estimate of that track.
+    peak_period, peak_id : (P,) int
+        One row per age reset: period index and track id.
+    peak_age : (P,) float
+        The age the track had just before the reset.
+    """
+
+    cpi: IntArray
+    selected: IntArray
+    available: BoolArray
+    counts: IntArray
+    track_period: IntArray
+    track_id: IntArray
+    track_age: FloatArray
+    track_pos: FloatArray
+    peak_period: IntArray
+    peak_id: IntArray
+    peak_age: FloatArray
+
+
 class Recorder:
-    """Collects the per-period measurements of one run into tidy tables."""
+    """Collects a :class:`RawRecord` from the Python fusion center, one update at a time."""
 
-    def __init__(self, n_nodes: int, n_periods: int) -> None:
-        self.n_nodes = n_nodes
-        self.rows: dict[str, list[Any]] = {
-            k: []
-            for k in (
-                "t", "cpi", "n_targets", "n_tracks", "n_missed", "n_unobservable",
-                "mean_age", "mean_error", "frac_under_5m", "n_available", "n_reports",
-                "n_started", "n_retired", "selected", "available",
-            )
-        }  # fmt: skip
-        self.errors: list[tuple[np.ndarray, ...]] = []
-        self.peaks: list[tuple[np.ndarray, ...]] = []
-        self.times_selected = np.zeros(n_nodes, dtype=np.int64)
-        self.times_available = np.zeros(n_nodes, dtype=np.int64)
+    def __init__(self, n_nodes: int, n_selected: int) -> None:
+        self.n_nodes, self.n_selected = n_nodes, n_selected
+        self.cpi: list[int] = []
+        self.selected: list[IntArray] = []
+        self.available: list[BoolArray] = []
+        self.counts: list[tuple[int, int, int, int]] = []
+        self.tracks: list[tuple[IntArray, FloatArray, FloatArray]] = []
+        self.peaks: list[tuple[IntArray, FloatArray]] = []
 
-    def record(
-        self,
-        upd: Update,
-        fc: FusionCenter,
-        truth: TargetHistory,
-        n_targets: int,
-        n_unobservable: int,
-    ) -> None:
-        """Measure the FC against ground truth after step 8 of update period ``upd.t``."""
+    def record(self, upd: Update, fc: FusionCenter) -> None:
+        """Keep what update period ``upd.t`` left: selection, tracks, ages, positions, peaks."""
+        self.cpi.append(upd.cpi)
+        self.selected.append(upd.selected)
+        self.available.append(upd.available)
+        self.counts.append((upd.n_reports, upd.n_started, upd.n_retired, upd.n_ignored))
         ids = upd.active_ids
-        tracked_live = ids[truth.alive_at(ids, upd.cpi)]
-        true_pos = truth.position[truth.rows_at(tracked_live, upd.cpi)]
-        diff = fc.state[tracked_live, :2] - true_pos
-        err = np.hypot(diff[:, 0], diff[:, 1])
-        ages = fc.age[tracked_live]
-        n_missed = n_targets - tracked_live.size
-        r = self.rows
-        r["t"].append(upd.t)
-        r["cpi"].append(upd.cpi)
-        r["n_targets"].append(int(n_targets))
-        r["n_tracks"].append(int(ids.size))
-        r["n_missed"].append(n_missed)
-        r["n_unobservable"].append(int(n_unobservable))
-        r["mean_age"].append(float(upd.ages.mean()) if ids.size else np.nan)
-        r["mean_error"].append(float(err.mean()) if err.size else np.nan)
-        r["frac_under_5m"].append(float((err < SUMMARY_THRESHOLD).mean()) if err.size else np.nan)
-        r["n_available"].append(int(upd.available.sum()))
-        r["n_reports"].append(upd.n_reports)
-        r["n_started"].append(upd.n_started)
-        r["n_retired"].append(upd.n_retired)
-        r["selected"].append(upd.selected.tolist())
-        r["available"].append(np.flatnonzero(upd.available).tolist())
-        self.times_selected[upd.selected] += 1
-        self.times_available += upd.available
-        t = np.full(err.size, upd.t)
-        self.errors.append((t, tracked_live, err, ages))
-        self.peaks.append((np.full(upd.peak_ids.size, upd.t), upd.peak_ids, upd.peak_ages))
+        self.tracks.append((ids, upd.ages, fc.state[ids, :2]))
+        self.peaks.append((upd.peak_ids, upd.peak_ages))
 
-    def tables(self) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-        """periods, errors, peaks and per-node tables."""
-        periods = pd.DataFrame(self.rows)
-        int_cols = [c for c in periods.columns if c.startswith("n_") or c in ("t", "cpi")]
-        periods[int_cols] = periods[int_cols].astype(np.int64)
-        errors = _stack(self.errors, ("t", "track_id", "error", "age"), ("int", "int", "f", "f"))
-        peaks = _stack(self.peaks, ("t", "track_id", "peak_age"), ("int", "int", "f"))
-        n_periods = max(len(periods), 1)
-        nodes = pd.DataFrame(
-            {
-                "node": np.arange(self.n_nodes),
-                "times_selected": self.times_selected,
-                "times_available": self.times_available,
-                "frac_selected": self.times_selected / n_periods,
-                "frac_available": self.times_available / n_periods,
-            }
+    def raw(self) -> RawRecord:
+        """The record as stacked arrays."""
+        u = len(self.cpi)
+        period = np.repeat(np.arange(u, dtype=np.intp), [len(t[0]) for t in self.tracks])
+        peak_period = np.repeat(np.arange(u, dtype=np.intp), [len(p[0]) for p in self.peaks])
+
+        def cat(parts: list[np.ndarray], shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+            return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
+
+        return RawRecord(
+            cpi=np.asarray(self.cpi, dtype=np.intp),
+            selected=np.asarray(self.selected, dtype=np.intp).reshape(u, self.n_selected),
+            available=np.asarray(self.available, dtype=bool).reshape(u, self.n_nodes),
+            counts=np.asarray(self.counts, dtype=np.intp).reshape(u, 4),
+            track_period=period,
+            track_id=cat([t[0] for t in self.tracks], (0,), np.intp),
+            track_age=cat([t[1] for t in self.tracks], (0,), np.float64),
+            track_pos=cat([t[2] for t in self.tracks], (0, 2), np.float64),
+            peak_period=peak_period,
+            peak_id=cat([p[0] for p in self.peaks], (0,), np.intp),
+            peak_age=cat([p[1] for p in self.peaks], (0,), np.float64),
         )
-        return periods, errors, peaks, nodes
 
 
-def _stack(
-    parts: list[tuple[Any, ...]], names: tuple[str, ...], kinds: tuple[str, ...]
-) -> pd.DataFrame:
-    cols = {}
-    for i, (name, kind) in enumerate(zip(names, kinds, strict=True)):
-        arrays = [p[i] for p in parts]
-        dtype = np.int64 if kind == "int" else np.float64
-        cols[name] = np.concatenate(arrays).astype(dtype) if arrays else np.zeros(0, dtype)
-    return pd.DataFrame(cols)
+def build_tables(
+    raw: RawRecord, truth: TargetHistory
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """The periods, errors, peaks and per-node tables of a run, vectorized."""
+    u, m = raw.available.shape
+    t = np.arange(1, u + 1)
+    ids, period = raw.track_id, raw.track_period
+    cpi = raw.cpi[period]
+    live = (truth.first[ids] <= cpi) & (cpi <= truth.last[ids])
+    lid, lperiod, lcpi = ids[live], period[live], cpi[live]
+    diff = raw.track_pos[live] - truth.position[truth.rows_start[lid] + (lcpi - truth.first[lid])]
+    err = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
+    age = raw.track_age
+
+    n_tracks = np.bincount(period, minlength=u)
+    n_live = np.bincount(lperiod, minlength=u)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_age = np.bincount(period, weights=age, minlength=u) / n_tracks
+        mean_error = np.bincount(lperiod, weights=err, minlength=u) / n_live
+        under = np.bincount(lperiod, weights=(err < SUMMARY_THRESHOLD).astype(float), minlength=u)
+        frac_under = under / n_live
+    n_targets = truth.count_per_cpi()[raw.cpi]
+    unobservable = truth.count_per_cpi(np.asarray(~truth.visible.any(axis=1)))[raw.cpi]
+    periods = pd.DataFrame(
+        {
+            "t": t,
+            "cpi": raw.cpi.astype(np.int64),
+            "n_targets": n_targets.astype(np.int64),
+            "n_tracks": n_tracks.astype(np.int64),
+            "n_missed": (n_targets - n_live).astype(np.int64),
+            "n_unobservable": unobservable.astype(np.int64),
+            "mean_age": mean_age,
+            "mean_error": mean_error,
+            "frac_under_5m": frac_under,
+            "n_available": raw.available.sum(axis=1).astype(np.int64),
+            "n_reports": raw.counts[:, 0].astype(np.int64),
+            "n_started": raw.counts[:, 1].astype(np.int64),
+            "n_retired": raw.counts[:, 2].astype(np.int64),
+            "selected": raw.selected.tolist(),
+            "available": [np.flatnonzero(row).tolist() for row in raw.available],
+        }
+    )
+    errors = pd.DataFrame(
+        {"t": t[lperiod], "track_id": lid.astype(np.int64), "error": err, "age": age[live]}
+    )
+    peaks = pd.DataFrame(
+        {"t": t[raw.peak_period], "track_id": raw.peak_id.astype(np.int64),
+         "peak_age": raw.peak_age}
+    )  # fmt: skip
+    times_selected = np.bincount(raw.selected.ravel(), minlength=m)
+    times_available = raw.available.sum(axis=0)
+    n_periods = max(u, 1)
+    nodes = pd.DataFrame(
+        {
+            "node": np.arange(m),
+            "times_selected": times_selected.astype(np.int64),
+            "times_available": times_available.astype(np.int64),
+            "frac_selected": times_selected / n_periods,
+            "frac_available": times_available / n_periods,
+        }
+    )
+    return periods, errors, peaks, nodes
 
 
 def error_ecdf(errors: pd.DataFrame, thresholds: npt.ArrayLike) -> FloatArray:

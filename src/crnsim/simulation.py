@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from crnsim.fusion_center import FusionCenter
-from crnsim.metrics import Recorder, error_ecdf, summarize
+from crnsim.metrics import Recorder, build_tables, error_ecdf, summarize
 from crnsim.nodes import NodeHistory, simulate_nodes
 from crnsim.policies import Full, Policy, make_policy
 from crnsim.scenario import Scenario
@@ -182,9 +182,7 @@ def run_fusion_center(
         policy.reset()
     fc = FusionCenter(sc)
     cpis = history.update_cpis
-    recorder = Recorder(m, cpis.size)
-    n_targets = truth.count_per_cpi()
-    n_unobservable = truth.count_per_cpi(np.asarray(~truth.visible.any(axis=1)))
+    recorder = Recorder(m, sc.n_selected)
 
     # Flags in closed form, equivalent to Algorithm 1 (docs/model.md): A_k is raised iff
     # node k had an interesting CPI after its last selection and fewer than a_max CPIs ago.
@@ -206,9 +204,9 @@ def run_fusion_center(
         )
         last_selected[upd.selected] = cpi
         selections[cpi, upd.selected] = True
-        recorder.record(upd, fc, truth, n_targets[cpi], n_unobservable[cpi])
+        recorder.record(upd, fc)
 
-    periods, errors, peaks, node_table = recorder.tables()
+    periods, errors, peaks, node_table = build_tables(recorder.raw(), truth)
     tables = None
     if trace:
         assert history.trace is not None
