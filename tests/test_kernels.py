@@ -55,6 +55,58 @@ def test_whole_run_is_the_same_on_both_engines():
     pd.testing.assert_frame_equal(a.periods, b.periods, check_exact=True)
 
 
+fc_scenarios = st.fixed_dictionaries(
+    {
+        "n_nodes": st.integers(1, 9),
+        "capacity": st.integers(1, 10),
+        "n_cpi": st.integers(1, 300),
+        "birth_rate": st.floats(0.0, 0.4),
+        "observe_prob": st.floats(0.0, 1.0),
+        "update_prob": st.floats(0.05, 1.0),
+        "fusion": st.sampled_from(["mean", "information", "covariance-intersection"]),
+        "age_unit": st.sampled_from(["update", "cpi"]),
+        "between_updates": st.sampled_from(["hold", "predict"]),
+        "report_variance": st.sampled_from(["measurement", "filter"]),
+        "timeout_unit": st.sampled_from(["cpi", "update"]),
+        "initial_scene": st.sampled_from(["steady", "empty"]),
+    }
+)
+
+
+@needs_numba
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    kw=fc_scenarios,
+    policy=st.sampled_from(["aoi", "aoi-incremented", "round-robin", "full"]),
+    seed=st.integers(0, 2**20),
+)
+def test_compiled_fusion_center_is_bit_identical(kw, policy, seed):
+    from crnsim.policies import AoI, make_policy
+
+    def make():
+        return AoI(age="incremented") if policy == "aoi-incremented" else make_policy(policy)
+
+    sc = crnsim.Scenario(**kw)
+    a = crnsim.simulate(sc, make(), seed=seed, engine="numpy")
+    b = crnsim.simulate(sc, make(), seed=seed, engine="numba")
+    for name in ("periods", "errors", "peaks", "nodes"):
+        pd.testing.assert_frame_equal(getattr(a, name), getattr(b, name), check_exact=True)
+
+
+def test_policies_without_a_compiled_form_use_python():
+    from crnsim.policies import UCB, AoI, Random
+    from crnsim.simulation import compiled_policy
+
+    assert compiled_policy(AoI()) is not None
+    for other in (AoI(method="hungarian"), AoI(method="additive"), UCB(), Random()):
+        assert compiled_policy(other) is None
+
+    class Mine(AoI):
+        pass
+
+    assert compiled_policy(Mine()) is None  # a subclass may change behaviour
+
+
 def test_engine_names():
     assert use_kernel("numpy") is False
     with pytest.raises(ConfigError, match="engine"):

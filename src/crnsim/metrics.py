@@ -152,7 +152,9 @@ def build_tables(
             "n_started": raw.counts[:, 1].astype(np.int64),
             "n_retired": raw.counts[:, 2].astype(np.int64),
             "selected": raw.selected.tolist(),
-            "available": [np.flatnonzero(row).tolist() for row in raw.available],
+            "available": [
+                [k for k, flag in enumerate(row) if flag] for row in raw.available.tolist()
+            ],
         }
     )
     errors = pd.DataFrame(

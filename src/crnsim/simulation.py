@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from crnsim import _kernels, kalman
 from crnsim.fusion_center import FusionCenter
-from crnsim.metrics import Recorder, build_tables, error_ecdf, summarize
-from crnsim.nodes import NodeHistory, simulate_nodes
-from crnsim.policies import Full, Policy, make_policy
+from crnsim.metrics import RawRecord, Recorder, build_tables, error_ecdf, summarize
+from crnsim.nodes import NodeHistory, simulate_nodes, use_kernel
+from crnsim.policies import AGES, AoI, Full, Policy, RoundRobin, make_policy
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -120,7 +121,9 @@ def simulate(
     sc, pol = prepare(scenario if scenario is not None else Scenario(), policy)
     rng = streams(seed)
     truth, history = simulate_network(sc, rng, trace=trace, engine=engine)
-    return run_fusion_center(sc, truth, history, pol, rng["policy"], seed=seed, trace=trace)
+    return run_fusion_center(
+        sc, truth, history, pol, rng["policy"], seed=seed, trace=trace, engine=engine
+    )
 
 
 def prepare(scenario: Scenario, policy: str | Policy) -> tuple[Scenario, Any]:
@@ -174,21 +177,30 @@ def run_fusion_center(
     *,
     seed: int = 0,
     trace: bool = False,
+    engine: str = "auto",
 ) -> RunResult:
-    """Run the fusion center and the policy over a precomputed network history."""
+    """Run the fusion center and the policy over a precomputed network history.
+
+    With ``engine`` "auto" (numba installed) or "numba", the policies that have a compiled
+    form (:func:`compiled_policy`) run in the compiled fusion center; every other policy,
+    and ``engine="numpy"``, runs the Python one. Both give bit-identical results.
+    """
     sc = scenario
     m = sc.n_nodes
     if hasattr(policy, "reset"):
         policy.reset()
+    last_event = _last_true(history.interesting)
+    code = compiled_policy(policy)
+    if code is not None and use_kernel(engine):
+        raw = _run_compiled(sc, truth, history, policy, code, last_event)
+        return _result(sc, truth, history, policy, raw, last_event, seed, trace)
     fc = FusionCenter(sc)
     cpis = history.update_cpis
     recorder = Recorder(m, sc.n_selected)
 
     # Flags in closed form, equivalent to Algorithm 1 (docs/model.md): A_k is raised iff
     # node k had an interesting CPI after its last selection and fewer than a_max CPIs ago.
-    last_event = _last_true(history.interesting)
     last_selected = np.full(m, -1, dtype=np.intp)
-    selections = np.zeros((sc.n_cpi, m), dtype=bool)
     for i, cpi in enumerate(cpis.tolist()):
         last = last_event[cpi]
         available = (last > last_selected) & (cpi - last < sc.flag_hold)
@@ -203,12 +215,104 @@ def run_fusion_center(
             n_ids=truth.n_targets,
         )
         last_selected[upd.selected] = cpi
-        selections[cpi, upd.selected] = True
         recorder.record(upd, fc)
+    return _result(sc, truth, history, policy, recorder.raw(), last_event, seed, trace)
 
-    periods, errors, peaks, node_table = build_tables(recorder.raw(), truth)
+
+def compiled_policy(policy: Any) -> int | None:
+    """The compiled fusion center's code for ``policy``, or None if it has none.
+
+    Exactly the classes crnsim ships (not subclasses, which may change behaviour): AoI with
+    the greedy-matching solver, round-robin and full feedback.
+    """
+    if type(policy) is AoI and policy.method == "greedy-matching" and policy.age in AGES:
+        return _kernels.POLICY_AOI_GREEDY
+    if type(policy) is RoundRobin:
+        return _kernels.POLICY_ROUND_ROBIN
+    if type(policy) is Full:
+        return _kernels.POLICY_FULL
+    return None
+
+
+_FUSION_CODES = {
+    "mean": _kernels.FUSE_MEAN,
+    "information": _kernels.FUSE_INFORMATION,
+    "covariance-intersection": _kernels.FUSE_INTERSECTION,
+}
+
+
+def _run_compiled(
+    sc: Scenario,
+    truth: TargetHistory,
+    history: NodeHistory,
+    policy: Any,
+    code: int,
+    last_event: np.ndarray,
+) -> RawRecord:
+    """The fusion center in the compiled kernel; bit-identical to the Python one."""
+    cpis = history.update_cpis
+    u, m, n_ids = cpis.size, sc.n_nodes, truth.n_targets
+    n_sel = sc.n_selected
+    cap_tracks = max(u * n_ids, 1)
+    cap_peaks = max(history.snap_track.size, 1)
+    out = {
+        "selected": np.zeros((u, n_sel), dtype=np.intp),
+        "available": np.zeros((u, m), dtype=bool),
+        "counts": np.zeros((u, 4), dtype=np.intp),
+        "track_id": np.zeros(cap_tracks, dtype=np.intp),
+        "track_period": np.zeros(cap_tracks, dtype=np.intp),
+        "track_age": np.zeros(cap_tracks),
+        "track_pos": np.zeros((cap_tracks, 2)),
+        "peak_period": np.zeros(cap_peaks, dtype=np.intp),
+        "peak_id": np.zeros(cap_peaks, dtype=np.intp),
+        "peak_age": np.zeros(cap_peaks),
+    }
+    age_offset = 1.0 if code == _kernels.POLICY_AOI_GREEDY and policy.age == "incremented" else 0.0
+    n_tracks, n_peaks = _kernels.fusion_center_loop(
+        cpis, np.ascontiguousarray(last_event[cpis]), history.snapshot_offsets,
+        history.snap_track, history.node, history.target, history.variance, history.snap_pos,
+        history.snap_vel, history.snap_cov, n_ids, m, n_sel, sc.flag_hold, code, age_offset,
+        sc.alpha, sc.beta, sc.gamma, _FUSION_CODES[sc.fusion], sc.age_unit == "cpi",
+        sc.between_updates == "predict", sc.report_variance == "filter", sc.dt,
+        *kalman.noise_terms(sc.dt, sc.process_noise), out["selected"], out["available"],
+        out["counts"], out["track_id"], out["track_period"], out["track_age"],
+        out["track_pos"], out["peak_period"], out["peak_id"], out["peak_age"],
+    )  # fmt: skip
+    if code == _kernels.POLICY_ROUND_ROBIN and u:
+        policy.next_ = int(out["selected"][-1, -1]) + 1
+    return RawRecord(
+        cpi=cpis,
+        selected=out["selected"],
+        available=out["available"],
+        counts=out["counts"],
+        track_period=out["track_period"][:n_tracks],
+        track_id=out["track_id"][:n_tracks],
+        track_age=out["track_age"][:n_tracks],
+        track_pos=out["track_pos"][:n_tracks],
+        peak_period=out["peak_period"][:n_peaks],
+        peak_id=out["peak_id"][:n_peaks],
+        peak_age=out["peak_age"][:n_peaks],
+    )
+
+
+def _result(
+    sc: Scenario,
+    truth: TargetHistory,
+    history: NodeHistory,
+    policy: Any,
+    raw: RawRecord,
+    last_event: np.ndarray,
+    seed: int,
+    trace: bool,
+) -> RunResult:
+    """The RunResult of a run, from what its fusion center recorded."""
+    m = sc.n_nodes
+    periods, errors, peaks, node_table = build_tables(raw, truth)
     tables = None
     if trace:
+        selections = np.zeros((sc.n_cpi, m), dtype=bool)
+        rows = np.repeat(raw.cpi, raw.selected.shape[1])
+        selections[rows, raw.selected.ravel()] = True
         assert history.trace is not None
         # The flag after CPI n, before any update period at n: selections strictly before n.
         sel_before = np.vstack((np.full((1, m), -1), _last_true(selections)[:-1]))
