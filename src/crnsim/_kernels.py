@@ -80,11 +80,22 @@ def _filter_loop(
             i += 1
 
 
-filter_loop: Any = None
-if AVAILABLE:
-    import numba
+def _compiled(name: str, fn: Any) -> Any:
+    """``fn`` compiled by numba on first use (numba is imported only then), cached on disk."""
+    compiled = _CACHE.get(name)
+    if compiled is None:
+        import numba
 
-    filter_loop = numba.njit(cache=True, nogil=True)(_filter_loop)
+        compiled = _CACHE[name] = numba.njit(cache=True, nogil=True)(fn)
+    return compiled
+
+
+_CACHE: dict[str, Any] = {}
+
+
+def filter_loop(*args: Any) -> None:
+    """The compiled :func:`_filter_loop`."""
+    _compiled("filter_loop", _filter_loop)(*args)
 
 
 # --- the fusion center ------------------------------------------------------------------
@@ -401,6 +412,7 @@ def _fusion_center_loop(
     return n_track_rows, n_peak_rows
 
 
-fusion_center_loop: Any = None
-if AVAILABLE:
-    fusion_center_loop = numba.njit(cache=True, nogil=True)(_fusion_center_loop)
+def fusion_center_loop(*args: Any) -> tuple[int, int]:
+    """The compiled :func:`_fusion_center_loop`."""
+    result: tuple[int, int] = _compiled("fusion_center_loop", _fusion_center_loop)(*args)
+    return result

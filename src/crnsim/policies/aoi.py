@@ -36,7 +36,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-from scipy import optimize, sparse
 
 from crnsim.errors import ConfigError
 from crnsim.policies.base import NOT_VISIBLE, VISIBLE, FloatArray, IntArray
@@ -203,6 +202,8 @@ def _greedy_matching(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
 
 
 def _hungarian(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
+    from scipy import optimize  # imported here: it is slow to import and rarely needed
+
     rows, cols = optimize.linear_sum_assignment(w, maximize=True)
     rows = np.asarray(rows, dtype=np.intp)
     assigned = w[rows, np.asarray(cols)]
@@ -278,6 +279,8 @@ def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
     to within ``n ε``, and among tied subsets it leans, like the enumeration, toward larger
     node weights and lower indices, without being guaranteed to pick the same one.
     """
+    from scipy import optimize, sparse
+
     n_nodes, n_tracks = w.shape
     n_z = n_nodes * n_tracks
     rank = np.empty(n_nodes)
