@@ -84,7 +84,11 @@ def test_compiled_fusion_center_is_bit_identical(kw, policy, seed):
     from crnsim.policies import AoI, make_policy
 
     def make():
-        return AoI(age="incremented") if policy == "aoi-incremented" else make_policy(policy)
+        if policy == "aoi-incremented":
+            return AoI(age="incremented")
+        if policy == "ucb-mean":
+            return make_policy("ucb", reward="mean", c=0.7)
+        return make_policy(policy)
 
     sc = crnsim.Scenario(**kw)
     a = crnsim.simulate(sc, make(), seed=seed, engine="numpy")
@@ -98,7 +102,8 @@ def test_policies_without_a_compiled_form_use_python():
     from crnsim.simulation import compiled_policy
 
     assert compiled_policy(AoI()) is not None
-    for other in (AoI(method="hungarian"), AoI(method="additive"), UCB(), Random()):
+    assert compiled_policy(UCB()) is not None and compiled_policy(Random()) is not None
+    for other in (AoI(method="hungarian"), AoI(method="additive"), AoI(method="coverage")):
         assert compiled_policy(other) is None
 
     class Mine(AoI):

@@ -100,7 +100,7 @@ def filter_loop(*args: Any) -> None:
 
 # --- the fusion center ------------------------------------------------------------------
 #: Policies the compiled fusion center runs (others use the Python fusion center).
-POLICY_AOI_GREEDY, POLICY_ROUND_ROBIN, POLICY_FULL = 0, 1, 2
+POLICY_AOI_GREEDY, POLICY_ROUND_ROBIN, POLICY_FULL, POLICY_UCB, POLICY_SCRIPTED = 0, 1, 2, 3, 4
 #: Fusion rules, as codes.
 FUSE_MEAN, FUSE_INFORMATION, FUSE_INTERSECTION = 0, 1, 2
 _VISIBLE, _UNKNOWN, _NOT_VISIBLE = 1, 0, -1
@@ -144,10 +144,17 @@ def _fusion_center_loop(
     out_peak_period: Any,
     out_peak_id: Any,
     out_peak_age: Any,
+    ucb_c: float,
+    ucb_mean_reward: bool,
+    ucb_counts: Any,
+    ucb_means: Any,
+    scripted: Any,
 ) -> tuple[int, int]:  # pragma: no cover - compiled
     """The whole run of the fusion center; see ``crnsim.fusion_center.FusionCenter.update``.
 
-    Returns the number of track rows and peak rows written.
+    Returns the number of track rows and peak rows written. ``ucb_counts`` and
+    ``ucb_means`` are UCB's learned state, updated in place; ``scripted`` (U, C) holds the
+    selections of a policy that does not look at the view (random selection).
     """
     m = n_nodes
     active = np.zeros(n_ids, dtype=np.bool_)
@@ -190,6 +197,32 @@ def _fusion_center_loop(
         if policy == POLICY_FULL:
             for c in range(n_sel):
                 sel[c] = c
+        elif policy == POLICY_SCRIPTED:
+            for c in range(n_sel):
+                sel[c] = scripted[i, c]
+        elif policy == POLICY_UCB:
+            # Available first, then index descending, then lowest node (UCB.select).
+            index = np.empty(m)
+            log_t = math.log(max(i + 1, 1))
+            for k in range(m):
+                if ucb_counts[k] > 0:
+                    index[k] = ucb_means[k] + ucb_c * math.sqrt(2.0 * log_t / ucb_counts[k])
+                else:
+                    index[k] = np.inf
+            taken = np.zeros(m, dtype=np.bool_)
+            for c in range(n_sel):
+                pick = -1
+                for k in range(m):
+                    if taken[k]:
+                        continue
+                    if pick < 0:
+                        pick = k
+                        continue
+                    ua, ub = not out_available[i, k], not out_available[i, pick]
+                    if ua < ub or (ua == ub and -index[k] < -index[pick]):
+                        pick = k
+                taken[pick] = True
+                sel[c] = pick
         elif policy == POLICY_ROUND_ROBIN:
             start = rr_next % m
             for c in range(n_sel):
@@ -403,6 +436,27 @@ def _fusion_center_loop(
             out_track_pos[n_track_rows, 0] = state[j, 0]
             out_track_pos[n_track_rows, 1] = state[j, 1]
             n_track_rows += 1
+        if policy == POLICY_UCB:
+            n_active = 0
+            for j in range(n_ids):
+                if active[j]:
+                    n_active += 1
+            total = np.zeros(m)
+            rows_of = np.zeros(m)
+            for r in range(n_kept):
+                row = rows[r]
+                trk = snap_track[row]
+                var = snap_cov[row, 0] if report_filter else sigma_of[trk]
+                total[node_of[trk]] += 1.0 / var
+                rows_of[node_of[trk]] += 1.0
+            for c in range(n_sel):
+                k = sel[c]
+                if ucb_mean_reward:
+                    reward = total[k] / rows_of[k] if rows_of[k] > 0 else 0.0
+                else:
+                    reward = total[k] / n_active if n_active > 0 else 0.0
+                ucb_counts[k] += 1
+                ucb_means[k] += (reward - ucb_means[k]) / ucb_counts[k]
         for j in range(n_ids):
             fused[j] = False
         out_counts[i, 0] = n_kept

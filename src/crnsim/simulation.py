@@ -19,7 +19,9 @@ from crnsim import _kernels, kalman
 from crnsim.fusion_center import FusionCenter
 from crnsim.metrics import RawRecord, Recorder, build_tables, error_ecdf, summarize
 from crnsim.nodes import NodeHistory, simulate_nodes, use_kernel
-from crnsim.policies import AGES, AoI, Full, Policy, RoundRobin, make_policy
+from crnsim.policies import AGES, UCB, AoI, Full, Policy, Random, RoundRobin, make_policy
+from crnsim.policies.base import make_view, validate_selection
+from crnsim.policies.ucb import REWARDS
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -192,7 +194,7 @@ def run_fusion_center(
     last_event = _last_true(history.interesting)
     code = compiled_policy(policy)
     if code is not None and use_kernel(engine):
-        raw = _run_compiled(sc, truth, history, policy, code, last_event)
+        raw = _run_compiled(sc, truth, history, policy, code, last_event, rng)
         return _result(sc, truth, history, policy, raw, last_event, seed, trace)
     fc = FusionCenter(sc)
     cpis = history.update_cpis
@@ -223,7 +225,7 @@ def compiled_policy(policy: Any) -> int | None:
     """The compiled fusion center's code for ``policy``, or None if it has none.
 
     Exactly the classes crnsim ships (not subclasses, which may change behaviour): AoI with
-    the greedy-matching solver, round-robin and full feedback.
+    the greedy-matching solver, UCB, random selection, round-robin and full feedback.
     """
     if type(policy) is AoI and policy.method == "greedy-matching" and policy.age in AGES:
         return _kernels.POLICY_AOI_GREEDY
@@ -231,6 +233,12 @@ def compiled_policy(policy: Any) -> int | None:
         return _kernels.POLICY_ROUND_ROBIN
     if type(policy) is Full:
         return _kernels.POLICY_FULL
+    if type(policy) is UCB and policy.reward in REWARDS:
+        return _kernels.POLICY_UCB
+    if type(policy) is Random:
+        # Its draws depend only on (M, C) and its rng, so they are made ahead of the
+        # compiled loop, with the same calls in the same order as the Python one makes.
+        return _kernels.POLICY_SCRIPTED
     return None
 
 
@@ -248,6 +256,7 @@ def _run_compiled(
     policy: Any,
     code: int,
     last_event: np.ndarray,
+    rng: np.random.Generator,
 ) -> RawRecord:
     """The fusion center in the compiled kernel; bit-identical to the Python one."""
     cpis = history.update_cpis
@@ -268,6 +277,16 @@ def _run_compiled(
         "peak_age": np.zeros(cap_peaks),
     }
     age_offset = 1.0 if code == _kernels.POLICY_AOI_GREEDY and policy.age == "incremented" else 0.0
+    scripted = np.zeros((u, n_sel), dtype=np.intp)
+    if code == _kernels.POLICY_SCRIPTED:
+        stub = make_view(t=1, cpi=0, capacity=n_sel, available=np.zeros(m, dtype=bool),
+                         track_ids=np.zeros(0, np.intp), ages=np.zeros(0),
+                         visibility=np.zeros((m, 0), np.int8), variances=np.zeros((m, 0)),
+                         scenario=sc)  # fmt: skip
+        for i in range(u):
+            scripted[i] = validate_selection(policy.select(stub, rng), stub, "Random")
+    ucb_counts, ucb_means = np.zeros(m, dtype=np.intp), np.zeros(m)
+    is_ucb = code == _kernels.POLICY_UCB
     n_tracks, n_peaks = _kernels.fusion_center_loop(
         cpis, np.ascontiguousarray(last_event[cpis]), history.snapshot_offsets,
         history.snap_track, history.node, history.target, history.variance, history.snap_pos,
@@ -277,7 +296,11 @@ def _run_compiled(
         *kalman.noise_terms(sc.dt, sc.process_noise), out["selected"], out["available"],
         out["counts"], out["track_id"], out["track_period"], out["track_age"],
         out["track_pos"], out["peak_period"], out["peak_id"], out["peak_age"],
+        float(policy.c) if is_ucb else 1.0, is_ucb and policy.reward == "mean", ucb_counts,
+        ucb_means, scripted,
     )  # fmt: skip
+    if is_ucb:
+        policy.counts_, policy.mean_reward_ = ucb_counts, ucb_means
     if code == _kernels.POLICY_ROUND_ROBIN and u:
         policy.next_ = int(out["selected"][-1, -1]) + 1
     return RawRecord(
