@@ -8,6 +8,7 @@ center knows, the :class:`View`; never ground truth.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -181,9 +182,10 @@ def check_policy(policy: Policy, *, n_views: int = 20, seed: int = 0) -> None:
     """Conformance check for a selection policy; raises ``AssertionError`` on a violation.
 
     Checks, on random views of several sizes (no tracks, fewer tracks than nodes, more):
-    the answer has ``capacity`` distinct in-range integers; the same rng state gives the
-    same answer; the view is not modified; ``reset``/``observe``, if present, accept the
-    documented arguments. Run it in your own CI, like Gymnasium's ``check_env``.
+    the answer has ``capacity`` distinct in-range integers; the same learned state and rng
+    state give the same answer (checked on a deep copy); the view is not modified;
+    ``reset``/``observe``, if present, accept the documented arguments. Run it in your
+    own CI, like Gymnasium's ``check_env``.
     """
     name = type(policy).__name__
     assert hasattr(policy, "select"), f"{name} has no select(view, rng) method"
@@ -197,6 +199,7 @@ def check_policy(policy: Policy, *, n_views: int = 20, seed: int = 0) -> None:
         capacity = int(rng.integers(1, n_nodes + 1))
         view = random_view(rng, n_nodes=n_nodes, n_tracks=n_tracks, capacity=capacity, t=i + 1)
         before = (view.visibility.copy(), view.variances.copy(), view.ages.copy())
+        twin_policy = copy.deepcopy(policy)  # same learned state, to check determinism
         # one child for both: each ss.spawn call returns a new, different child
         child = ss.spawn(1)[0]
         state = np.random.default_rng(child)
@@ -210,10 +213,10 @@ def check_policy(policy: Policy, *, n_views: int = 20, seed: int = 0) -> None:
             f"{name} modified view.variances"
         )
         assert np.array_equal(before[2], view.ages), f"{name} modified view.ages"
-        if not hasattr(policy, "observe"):
-            second = validate_selection(policy.select(view, twin), view, name)
-            assert np.array_equal(first, second), f"{name} is not deterministic given its rng"
-        else:
+        assert np.array_equal(
+            first, validate_selection(twin_policy.select(view, twin), view, name)
+        ), f"{name} is not deterministic given its state and rng"
+        if hasattr(policy, "observe"):
             reports = Reports(
                 t=view.t,
                 selected=first,
