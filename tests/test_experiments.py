@@ -10,7 +10,17 @@ import pytest
 
 import crnsim
 from crnsim.errors import ConfigError
-from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid, run_seed
+from crnsim.experiments import (
+    Grid,
+    block_size,
+    load_sweep,
+    make_blocks,
+    make_tasks,
+    run_block,
+    run_grid,
+    run_seed,
+    run_task,
+)
 
 
 def small_grid(runs=3):
@@ -44,6 +54,50 @@ def test_workers_and_executors_do_not_change_results(tmp_path):
         threads = run_grid(small_grid(), executor=pool, progress=False, out=tmp_path)
     pd.testing.assert_frame_equal(serial, procs)
     pd.testing.assert_frame_equal(serial, threads)
+
+
+def test_block_size_aims_at_block_seconds_and_keeps_every_worker_busy():
+    assert block_size(0.5, n_tasks=1000, n_workers=2) == 4  # 2 s of work
+    assert block_size(0.5, n_tasks=1000, n_workers=2, block_seconds=10) == 20
+    assert block_size(0.5, n_tasks=16, n_workers=2) == 2  # still 4 blocks per worker
+    assert block_size(5.0, n_tasks=1000, n_workers=2) == 1  # a task longer than a block
+    assert block_size(0.0, n_tasks=3, n_workers=8) == 1
+
+
+def test_blocks_are_consecutive_tasks_and_run_like_tasks():
+    tasks = make_tasks(small_grid(runs=5))
+    blocks = make_blocks(tasks, 2)
+    assert [len(b) for b in blocks] == [2, 2, 1]
+    assert [t for b in blocks for t in b] == tasks
+    for got, want in zip(run_block(blocks[0]), map(run_task, blocks[0]), strict=True):
+        pd.testing.assert_frame_equal(got, want)
+
+
+class CountingPool(ThreadPoolExecutor):
+    def __init__(self, n):
+        super().__init__(n)
+        self.sent = []
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.sent.append((fn.__name__, len(args[0])))
+        return super().submit(fn, *args, **kwargs)
+
+
+def test_the_first_tasks_are_timed_and_the_rest_go_in_blocks():
+    grid = small_grid(runs=12)
+    with CountingPool(2) as pool:
+        got = run_grid(grid, executor=pool, workers=2, progress=False)
+    assert pool.sent[:2] == [("_timed_block", 2), ("_timed_block", 2)]
+    assert {name for name, _ in pool.sent[2:]} == {"run_block"}
+    assert sum(n for _, n in pool.sent) == 12 and len(pool.sent) < 12
+    pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+
+
+def test_block_sizes_do_not_change_results():
+    serial = run_grid(small_grid(), workers=1, progress=False)
+    for size in (1, 2, 5):
+        blocked = run_grid(small_grid(), workers=2, block_tasks=size, progress=False)
+        pd.testing.assert_frame_equal(serial, blocked)
 
 
 def test_resume_skips_finished_tasks_and_gives_the_same_table(tmp_path):

@@ -17,6 +17,7 @@ from rich.table import Table
 
 from crnsim import __version__
 from crnsim.errors import ConfigError
+from crnsim.experiments import BLOCK_SECONDS
 from crnsim.policies import POLICY_NAMES, make_policy
 from crnsim.scenario import Scenario
 
@@ -165,12 +166,39 @@ def run(
     console.print(f"wrote {out}")
 
 
+Workers = Annotated[
+    int | None,
+    typer.Option(help="Worker processes, local or of a Dask local cluster (default: all cores)."),
+]
+Backend = Annotated[
+    str | None,
+    typer.Option(
+        help="Where the runs go: local (a process pool on this machine; the default) or dask "
+        "(a Dask cluster; needs pip install 'crnsim\\[distributed]').",
+        show_default=False,
+    ),
+]
+Scheduler = Annotated[
+    str | None,
+    typer.Option(
+        help="Address of a running Dask scheduler, e.g. tcp://host:8786 (implies --backend "
+        "dask). Without it, --backend dask starts a local cluster of --workers processes.",
+        show_default=False,
+    ),
+]
+BlockSeconds = Annotated[
+    float,
+    typer.Option(
+        "--block-seconds",
+        help="Target seconds of work in each block of runs sent to a worker.",
+    ),
+]
+
+
 @app.command()
 def reproduce(
     runs: Annotated[int, typer.Option(help="Runs per curve.")] = 100,
-    workers: Annotated[
-        int | None, typer.Option(help="Worker processes (default: all cores).")
-    ] = None,
+    workers: Workers = None,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/paper"),
     resume: Annotated[
         bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
@@ -179,12 +207,25 @@ def reproduce(
         bool, typer.Option("--quick", help="4 short runs per curve: checks the pipeline only.")
     ] = False,
     seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
+    backend: Backend = None,
+    scheduler: Scheduler = None,
+    block_seconds: BlockSeconds = BLOCK_SECONDS,
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold."""
     from crnsim.reproduce import run_reproduce
 
     try:
-        res = run_reproduce(out, runs=runs, workers=workers, resume=resume, quick=quick, seed=seed)
+        res = run_reproduce(
+            out,
+            runs=runs,
+            workers=workers,
+            resume=resume,
+            quick=quick,
+            seed=seed,
+            backend=backend,
+            scheduler=scheduler,
+            block_seconds=block_seconds,
+        )
     except ConfigError as exc:
         fail(str(exc))
     table = res["table"]
@@ -198,7 +239,7 @@ def reproduce(
     verdicts = res["claims"]["verdict"].value_counts().to_dict()
     console.print("claims: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
     console.print(
-        f"wrote {res['out']} ({res['wall_time']:.1f} s on {res['workers']} workers); "
+        f"wrote {res['out']} ({res['wall_time']:.1f} s on {res['where']}); "
         f"report: {res['report'][0]}"
     )
 
@@ -211,12 +252,13 @@ def sweep(
     out: Annotated[
         Path | None, typer.Option(help="Output directory (default results/<stem>).")
     ] = None,
-    workers: Annotated[
-        int | None, typer.Option(help="Worker processes (default: all cores).")
-    ] = None,
+    workers: Workers = None,
     resume: Annotated[
         bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
     ] = False,
+    backend: Backend = None,
+    scheduler: Scheduler = None,
+    block_seconds: BlockSeconds = BLOCK_SECONDS,
 ) -> None:
     """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
     from crnsim.experiments import load_sweep
@@ -224,9 +266,15 @@ def sweep(
 
     try:
         grid = load_sweep(file)
-        if workers is not None and workers < 1:
-            raise ConfigError(f"--workers must be at least 1, got {workers}")
-        res = run_sweep(grid, out or Path("results") / file.stem, workers=workers, resume=resume)
+        res = run_sweep(
+            grid,
+            out or Path("results") / file.stem,
+            workers=workers,
+            resume=resume,
+            backend=backend,
+            scheduler=scheduler,
+            block_seconds=block_seconds,
+        )
     except ConfigError as exc:
         fail(str(exc))
     console.print(

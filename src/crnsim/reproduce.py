@@ -18,7 +18,7 @@ import pandas as pd
 from scipy import stats
 
 from crnsim import __version__
-from crnsim.experiments import THRESHOLDS, Grid, run_grid, run_seed
+from crnsim.experiments import BLOCK_SECONDS, THRESHOLDS, Grid, run_grid, run_seed
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate
 
@@ -163,7 +163,7 @@ def _changes(values: pd.Series) -> bool:
 
 
 def provenance(
-    *, root_seed: int, runs: int, wall_time: float, workers: int, quick: bool
+    *, root_seed: int, runs: int, wall_time: float, workers: int | str, quick: bool
 ) -> dict[str, Any]:
     """Version, seed, runs, wall time and the machine, for the report."""
     return {
@@ -206,32 +206,49 @@ def run_reproduce(
     resume: bool = False,
     quick: bool = False,
     seed: int = 0,
+    backend: str | None = None,
+    scheduler: str | None = None,
+    block_seconds: float = BLOCK_SECONDS,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Reproduce every figure of the paper into ``out``; return a summary for the console.
 
     Writes each figure as PNG and PDF with its data as Parquet, ``runs.parquet``,
     ``report.md`` and ``report.html``. Finished runs are kept in ``out/.store`` as they
-    complete, so ``resume=True`` continues an interrupted reproduction.
+    complete, so ``resume=True`` continues an interrupted reproduction. ``workers``,
+    ``backend``, ``scheduler`` and ``block_seconds`` are those of
+    :func:`crnsim.experiments.run_grid`.
     """
     from crnsim.claims import evaluate_claims
     from crnsim.errors import ConfigError
-    from crnsim.experiments import default_workers
+    from crnsim.experiments import default_workers, resolve_backend
     from crnsim.figures import plot_all
     from crnsim.io import write_parquet
     from crnsim.report import write_report
 
     if runs < 1:
         raise ConfigError(f"--runs must be at least 1, got {runs}")
-    if workers is not None and workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {workers}")
+    backend = resolve_backend(backend, scheduler, workers=workers)
     if quick:
         runs = min(runs, QUICK["runs"])
     base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
-    n_workers = workers or default_workers()
+    n_workers = None if scheduler is not None else workers or default_workers()
+    if scheduler is not None:
+        where = f"the Dask cluster at {scheduler}"
+    elif backend == "dask":
+        where = f"{n_workers} Dask workers"
+    else:
+        where = f"{n_workers} workers"
     t0 = time.perf_counter()
     table = run_grid(
-        paper_grid(base, runs, seed), out=out, workers=n_workers, resume=resume, progress=progress
+        paper_grid(base, runs, seed),
+        out=out,
+        workers=n_workers,
+        resume=resume,
+        backend=backend,
+        scheduler=scheduler,
+        block_seconds=block_seconds,
+        progress=progress,
     )
     data = figure_tables(table, base)
     track, info = single_track(base, run_seed(seed, 0))
@@ -269,7 +286,7 @@ def run_reproduce(
         scenario_table=scenario_rows(base),
         claims=claims,
         provenance=provenance(
-            root_seed=seed, runs=runs, wall_time=wall, workers=n_workers, quick=quick
+            root_seed=seed, runs=runs, wall_time=wall, workers=where, quick=quick
         ),
         figures=figures,
         notes=notes,
@@ -282,4 +299,5 @@ def run_reproduce(
         "table": table,
         "report": (md, html),
         "workers": n_workers,
+        "where": where,
     }

@@ -7,7 +7,7 @@ from typing import Any
 
 import pandas as pd
 
-from crnsim.experiments import METRICS, Grid, run_grid
+from crnsim.experiments import BLOCK_SECONDS, METRICS, Grid, run_grid
 from crnsim.figures import age_figure, ecdf_figure, save_figure
 from crnsim.io import write_parquet
 from crnsim.reproduce import ecdf_table, series_table
@@ -24,10 +24,26 @@ def run_sweep(
     *,
     workers: int | None = None,
     resume: bool = False,
+    backend: str | None = None,
+    scheduler: str | None = None,
+    block_seconds: float = BLOCK_SECONDS,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Run ``grid``; write ``runs.parquet``, ``ecdf.{png,pdf,parquet}`` and ``age.*``."""
-    table = run_grid(grid, out=out, workers=workers, resume=resume, progress=progress)
+    """Run ``grid``; write ``runs.parquet``, ``ecdf.{png,pdf,parquet}`` and ``age.*``.
+
+    ``workers``, ``resume``, ``backend``, ``scheduler`` and ``block_seconds`` are those of
+    :func:`crnsim.experiments.run_grid`.
+    """
+    table = run_grid(
+        grid,
+        out=out,
+        workers=workers,
+        resume=resume,
+        backend=backend,
+        scheduler=scheduler,
+        block_seconds=block_seconds,
+        progress=progress,
+    )
     fields = sorted({k for p in grid.points for k in p})
     table["combo"] = [combo_label(r, fields) for _, r in table.iterrows()]
     out = Path(out)
