@@ -155,3 +155,27 @@ def test_module_entry_point_and_version():
         [sys.executable, "-m", "crnsim", "--version"], capture_output=True, text=True, check=True
     )
     assert res.stdout.startswith("crnsim ")
+
+
+def test_policy_options_reach_the_policy():
+    res = run(
+        "run", "--n-cpi", "150", "--policy", "ucb", "--reward", "mean", "--exploration", "0.5"
+    )
+    assert res.exit_code == 0, res.output
+    res = run("run", "--n-cpi", "150", "--age", "incremented", "--engine", "numpy")
+    assert res.exit_code == 0, res.output
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--policy", "ucb", "--age", "incremented"], "--age"),
+        (["--reward", "mean"], "--reward"),
+        (["--policy", "ucb", "--reward", "median"], "median"),
+        (["--age", "older"], "older"),
+        (["--engine", "gpu"], "gpu"),
+    ],
+)
+def test_bad_policy_options(args, needle):
+    res = run("run", "--n-cpi", "50", *args)
+    assert res.exit_code == 2 and needle in res.output

@@ -119,6 +119,24 @@ def run(
     trace: Annotated[
         bool, typer.Option("--trace", help="Also write per-CPI truth, measurements, tracks, flags.")
     ] = False,
+    age: Annotated[
+        str | None,
+        typer.Option(
+            help="AoI: Δ_j[t] in F_kj = Δ_j[t]/σ_kj is Δ_j[t−1] ('previous', default) or "
+            "Δ_j[t−1] + 1 ('incremented')."
+        ),
+    ] = None,
+    reward: Annotated[
+        str | None,
+        typer.Option(help="UCB reward: 'sum' of 1/σ_kj over FC tracks (default) or 'mean'."),
+    ] = None,
+    exploration: Annotated[
+        float | None, typer.Option(help="UCB exploration constant c (default 1).")
+    ] = None,
+    engine: Annotated[
+        str,
+        typer.Option(help="auto (compiled if numba is installed), numpy or numba: same results."),
+    ] = "auto",
 ) -> None:
     """Simulate one run and print its summary (mean error, tracks under 5 m, ages, misses)."""
     from crnsim.io import staged_directory, write_json, write_parquet
@@ -126,10 +144,26 @@ def run(
 
     try:
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
-        pol = make_policy(policy, method)
+        options: dict[str, object] = {}
+        if age is not None:
+            if policy != "aoi":
+                raise ConfigError(f"--age applies only to policy 'aoi', not {policy!r}")
+            options["age"] = age
+        for flag, key, value in (
+            ("--reward", "reward", reward),
+            ("--exploration", "c", exploration),
+        ):
+            if value is not None:
+                if policy != "ucb":
+                    raise ConfigError(f"{flag} applies only to policy 'ucb', not {policy!r}")
+                options[key] = value
+        pol = make_policy(policy, method, **options)
+        from crnsim.nodes import use_kernel
+
+        use_kernel(engine)
     except ConfigError as exc:
         fail(str(exc))
-    result = simulate(sc, pol, seed=seed, trace=trace)
+    result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
     note = None
     if result.scenario.full_feedback:
         note = f"C = {result.scenario.capacity} ≥ M = {result.scenario.n_nodes}: full feedback."
@@ -228,6 +262,8 @@ def reproduce(
         )
     except ConfigError as exc:
         fail(str(exc))
+    except KeyboardInterrupt:
+        interrupted(out)
     table = res["table"]
     rows = {}
     for (policy, cap), g in table.groupby(["policy", "capacity"], sort=False):
@@ -247,7 +283,8 @@ def reproduce(
 @app.command()
 def sweep(
     file: Annotated[
-        Path, typer.Argument(help="Sweep file (TOML): runs, seed, policies, [scenario], [grid].")
+        Path,
+        typer.Argument(help="Sweep file (TOML): runs, seed, policies, \\[scenario], \\[grid]."),
     ],
     out: Annotated[
         Path | None, typer.Option(help="Output directory (default results/<stem>).")
@@ -266,9 +303,10 @@ def sweep(
 
     try:
         grid = load_sweep(file)
+        target = out or Path("results") / file.stem
         res = run_sweep(
             grid,
-            out or Path("results") / file.stem,
+            target,
             workers=workers,
             resume=resume,
             backend=backend,
@@ -277,6 +315,8 @@ def sweep(
         )
     except ConfigError as exc:
         fail(str(exc))
+    except KeyboardInterrupt:
+        interrupted(target)
     console.print(
         summary_table(f"crnsim sweep {file.name}: {grid.runs} runs per point", res["summary"])
     )
@@ -290,3 +330,14 @@ def main() -> None:
     except KeyboardInterrupt:
         err_console.print("crnsim: interrupted")
         sys.exit(130)
+
+
+def interrupted(out: Path) -> None:
+    """Ctrl-C during a sweep: say what is kept and how to go on, exit 130."""
+    err_console.print(
+        f"crnsim: interrupted; the finished runs are kept in {out}/.store: run the same "
+        "command with --resume to continue",
+        highlight=False,
+        markup=False,
+    )
+    raise typer.Exit(130)
