@@ -227,6 +227,40 @@ def _spearman(x: Sequence[float], y: Sequence[float]) -> float:
 F1 = "Fig. 1"
 
 
+#: Share of turns that must be flagged for "the node raises a flag" to hold (partly: half).
+TURN_SHARE = 0.9
+
+
+def _turn_claims(df: pd.DataFrame | None) -> list[_Claim]:
+    """The turn-flag claim over every track of a run (table of reproduce.turn_flags)."""
+    claim = "the node raises a flag at a turn (counted over every track of run 0, not one)"
+    if not _has(df, "flagged", "big", "dv"):
+        return [_untested("Fig. 1", claim, "No turn table.")]
+    assert df is not None
+    n = len(df)
+    if n == 0:
+        return [_untested("Fig. 1", claim, "No turn was seen by a node in run 0.")]
+    share = float(df["flagged"].mean())
+    big = df[df["big"]]
+    big_share = float(big["flagged"].mean()) if len(big) else float("nan")
+    small = df[~df["big"]]
+    small_share = float(small["flagged"].mean()) if len(small) else float("nan")
+    measured = (
+        f"{int(df['flagged'].sum())} of {n} (node, turn) pairs flagged within "
+        f"{FLAG_WINDOW_CPI} CPIs ({share:.0%}): {big_share:.0%} of the {len(big)} turns with "
+        f"|Δv|·dt ≥ d_I, {small_share:.0%} of the {len(small)} smaller ones. Holds if ≥ "
+        f"{TURN_SHARE:.0%} of all are flagged; partly if ≥ {TURN_SHARE:.0%} of the large ones "
+        "or half of all are."
+    )
+    if share >= TURN_SHARE:
+        verdict: Verdict = HOLDS
+    elif (len(big) and big_share >= TURN_SHARE) or share >= 0.5:
+        verdict = PARTLY
+    else:
+        verdict = FAILS
+    return [_Claim("Fig. 1", claim, measured, verdict)]
+
+
 def _fig1_claims(df: pd.DataFrame | None) -> list[_Claim]:
     c_acc = "with low variance, the node is able to maintain an accurate track of the target"
     c_turn = "When the target changes velocity ... the node raises a flag"
@@ -969,6 +1003,7 @@ def evaluate_claims(
     fig1 = data.get("fig1_single_track", data.get("fig1"))
     rows: list[_Claim] = [
         *_fig1_claims(fig1),
+        *_turn_claims(data.get("turn_flags")),
         *_fig2_claims(data.get("fig2_capacity_ecdf"), n_nodes, mean_targets, observe_prob),
         *_fig3_claims(data.get("fig3_policy_ecdf")),
         *_fig4_claims(data.get("fig4_peak_age")),

@@ -121,16 +121,79 @@ def figure_tables(runs: pd.DataFrame, scenario: Scenario) -> dict[str, pd.DataFr
     }
 
 
-def single_track(scenario: Scenario, seed: int) -> tuple[pd.DataFrame, dict[str, Any]]:
+def turn_flags(trace: dict[str, pd.DataFrame], scenario: Scenario) -> pd.DataFrame:
+    """Whether each node flags each turn of a target it tracks, for all tracks of a run.
+
+    A turn is a CPI c after whose scene step a target's velocity differs from the CPI
+    before. It is counted for every node that measures the target in CPI c + 1, and it
+    is *flagged* when that node's track of the target has an innovation ≥ d_I in one of
+    CPIs c + 1 … c + FLAG_WINDOW_CPI. Returns one row per (turn, node): ``target_id``,
+    ``node``, ``cpi``, ``dv`` (|Δv|, m/CPI), ``big`` (|Δv|·dt ≥ d_I: a turn the threshold
+    can see in one CPI) and ``flagged``.
+    """
+    from crnsim.claims import FLAG_WINDOW_CPI
+
+    truth = trace["truth"].sort_values(["target_id", "cpi"], kind="stable")
+    same = truth["target_id"].to_numpy()[1:] == truth["target_id"].to_numpy()[:-1]
+    dvel = np.diff(truth[["vx", "vy"]].to_numpy(), axis=0)
+    changed = same & (np.abs(dvel).max(axis=1) > 0)
+    turns = pd.DataFrame(
+        {
+            "target_id": truth["target_id"].to_numpy()[1:][changed],
+            "cpi": truth["cpi"].to_numpy()[1:][changed],
+            "dv": np.hypot(dvel[changed, 0], dvel[changed, 1]),
+        }
+    )
+    meas = trace["measurements"][["cpi", "node", "target_id"]]
+    seen = turns.assign(next_cpi=turns["cpi"] + 1).merge(
+        meas.rename(columns={"cpi": "next_cpi"}), on=["target_id", "next_cpi"]
+    )
+    tracks = trace["node_tracks"]
+    events = tracks[tracks["innovation"] >= scenario.flag_threshold]
+    # One sorted key per large-innovation event, (node, target, cpi); a turn is flagged
+    # when the first event of its (node, target) after CPI c comes within the window.
+    n_ids = int(truth["target_id"].max()) + 1 if len(truth) else 1
+    span = scenario.n_cpi + FLAG_WINDOW_CPI + 2
+
+    def key(node: np.ndarray, target: np.ndarray, cpi: np.ndarray) -> np.ndarray:
+        return (node.astype(np.int64) * n_ids + target) * span + cpi
+
+    keys = np.sort(key(events["node"].to_numpy(), events["target_id"].to_numpy(),
+                       events["cpi"].to_numpy()))  # fmt: skip
+    lo = key(seen["node"].to_numpy(), seen["target_id"].to_numpy(), seen["cpi"].to_numpy() + 1)
+    first = np.searchsorted(keys, lo, side="left")
+    nxt = keys[np.minimum(first, max(keys.size - 1, 0))] if keys.size else np.full(lo.size, -1)
+    flagged = (first < keys.size) & (nxt < lo + FLAG_WINDOW_CPI)
+    return pd.DataFrame(
+        {
+            "target_id": seen["target_id"].to_numpy(),
+            "node": seen["node"].to_numpy(),
+            "cpi": seen["cpi"].to_numpy(),
+            "dv": seen["dv"].to_numpy(),
+            "big": seen["dv"].to_numpy() * scenario.dt >= scenario.flag_threshold,
+            "flagged": flagged,
+        }
+    )
+
+
+def traced_run(scenario: Scenario, seed: int) -> dict[str, pd.DataFrame]:
+    """The per-CPI tables of one AoI run (Figure 1 and the turn statistics use it)."""
+    result = simulate(scenario, "aoi", seed=seed, trace=True)
+    assert result.trace is not None
+    return result.trace
+
+
+def single_track(
+    scenario: Scenario, seed: int, trace: dict[str, pd.DataFrame] | None = None
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Figure 1's data: one node's track of one target that turned and retired.
 
     Among (node, target) pairs whose target turned at least once, retired within the run
     and lived at least 100 CPIs, the one with the lowest σ_kj ("relatively low variance").
     Returns rows ``cpi, x_true, y_true, x_est, y_est, flag`` and the choice made.
     """
-    result = simulate(scenario, "aoi", seed=seed, trace=True)
-    assert result.trace is not None
-    truth, tracks, meas = (result.trace[k] for k in ("truth", "node_tracks", "measurements"))
+    trace = trace if trace is not None else traced_run(scenario, seed)
+    truth, tracks, meas = (trace[k] for k in ("truth", "node_tracks", "measurements"))
     by_target = truth.groupby("target_id")
     life = by_target["cpi"].agg(["min", "max", "size"])
     turned = by_target[["vx", "vy"]].agg(_changes).any(axis=1)
@@ -251,9 +314,10 @@ def run_reproduce(
         progress=progress,
     )
     data = figure_tables(table, base)
-    track, info = single_track(base, run_seed(seed, 0))
+    trace = traced_run(base, run_seed(seed, 0))
+    track, info = single_track(base, run_seed(seed, 0), trace)
     track.attrs.update(info)
-    data = {"fig1_single_track": track, **data}
+    data = {"fig1_single_track": track, **data, "turn_flags": turn_flags(trace, base)}
     out = Path(out)
     for stem, df in data.items():
         write_parquet(df, out / f"{stem}.parquet")
