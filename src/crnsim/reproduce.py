@@ -327,7 +327,7 @@ def run_reproduce(
         base.n_nodes,
         base.mean_targets,
         base.observe_prob,
-        empty_start=base.initial_scene == "empty",
+        empty_start=None,  # judged on the data: the FC starts empty even in a steady scene
     )
     wall = time.perf_counter() - t0
     notes = [
