@@ -170,6 +170,7 @@ def _fusion_center_loop(
     fused = np.zeros(n_ids, dtype=np.bool_)
     acc = np.zeros((n_ids, 7))
     count = np.zeros(n_ids)
+    inv_trace = np.zeros(n_ids)
     was_active = np.zeros(n_ids, dtype=np.bool_)
     ids = np.empty(n_ids, dtype=np.int64)
     rows = np.empty(snap_track.shape[0], dtype=np.int64)
@@ -304,22 +305,27 @@ def _fusion_center_loop(
             reported[node_of[trk], target_of[trk]] = False
         for j in range(n_ids):
             was_active[j] = active[j]  # 5's Ñ: active before this period's new tracks
-        # 7. Fusion of open tracks; new ids start tracks.
+        # 7. Fusion of open tracks; new ids start tracks. Group sums run in report order,
+        # as the numpy rules' np.add.at does.
         n_kept = 0
         for r in range(n_rows):
-            trk = snap_track[rows[r]]
-            j = target_of[trk]
+            j = target_of[snap_track[rows[r]]]
             if closed[j]:
                 continue
             rows[n_kept] = rows[r]
             n_kept += 1
-            row = rows[r]
             if not fused[j]:
                 fused[j] = True
                 count[j] = 0.0
+                inv_trace[j] = 0.0
                 for c in range(7):
                     acc[j, c] = 0.0
             count[j] += 1.0
+            if fusion == FUSE_INTERSECTION:
+                inv_trace[j] += 1.0 / (snap_cov[rows[r], 0] + snap_cov[rows[r], 2])
+        for r in range(n_kept):
+            row = rows[r]
+            j = target_of[snap_track[row]]
             px, py = snap_pos[row, 0], snap_pos[row, 1]
             vx, vy = snap_vel[row, 0], snap_vel[row, 1]
             a, b, cc = snap_cov[row, 0], snap_cov[row, 1], snap_cov[row, 2]
@@ -331,18 +337,18 @@ def _fusion_center_loop(
                 acc[j, 4] += a
                 acc[j, 5] += b
                 acc[j, 6] += cc
-            else:
-                # Covariance intersection's weights are normalised in a second pass below.
-                w = 1.0 if fusion == FUSE_INFORMATION else 1.0 / (a + cc)
-                w_det = w / (a * cc - b * b)
-                y_pp, y_pv, y_vv = cc * w_det, -b * w_det, a * w_det
-                acc[j, 0] += y_pp
-                acc[j, 1] += y_pv
-                acc[j, 2] += y_vv
-                acc[j, 3] += y_pp * px + y_pv * vx
-                acc[j, 4] += y_pp * py + y_pv * vy
-                acc[j, 5] += y_pv * px + y_vv * vx
-                acc[j, 6] += y_pv * py + y_vv * vy
+                continue
+            # Information weight 1; covariance intersection ω = (1/tr P) / Σ (1/tr P).
+            w = 1.0 if fusion == FUSE_INFORMATION else (1.0 / (a + cc)) / inv_trace[j]
+            w_det = w / (a * cc - b * b)
+            y_pp, y_pv, y_vv = cc * w_det, -b * w_det, a * w_det
+            acc[j, 0] += y_pp
+            acc[j, 1] += y_pv
+            acc[j, 2] += y_vv
+            acc[j, 3] += y_pp * px + y_pv * vx
+            acc[j, 4] += y_pp * py + y_pv * vy
+            acc[j, 5] += y_pv * px + y_vv * vx
+            acc[j, 6] += y_pv * py + y_vv * vy
         n_started = 0
         for j in range(n_ids):
             if not fused[j]:
@@ -355,34 +361,6 @@ def _fusion_center_loop(
             if not active[j]:
                 active[j] = True
                 n_started += 1
-        if fusion == FUSE_INTERSECTION:
-            # The weights ω = (1/tr P) / Σ(1/tr P) need the group sums first: redo the
-            # accumulation with normalised weights, as the numpy rule does.
-            for j in range(n_ids):
-                if fused[j]:
-                    count[j] = 0.0
-                    for c in range(7):
-                        acc[j, c] = 0.0
-            for r in range(n_kept):
-                row = rows[r]
-                j = target_of[snap_track[row]]
-                count[j] += 1.0 / (snap_cov[row, 0] + snap_cov[row, 2])
-            for r in range(n_kept):
-                row = rows[r]
-                j = target_of[snap_track[row]]
-                a, b, cc = snap_cov[row, 0], snap_cov[row, 1], snap_cov[row, 2]
-                w = (1.0 / (a + cc)) / count[j]
-                w_det = w / (a * cc - b * b)
-                y_pp, y_pv, y_vv = cc * w_det, -b * w_det, a * w_det
-                px, py = snap_pos[row, 0], snap_pos[row, 1]
-                vx, vy = snap_vel[row, 0], snap_vel[row, 1]
-                acc[j, 0] += y_pp
-                acc[j, 1] += y_pv
-                acc[j, 2] += y_vv
-                acc[j, 3] += y_pp * px + y_pv * vx
-                acc[j, 4] += y_pp * py + y_pv * vy
-                acc[j, 5] += y_pv * px + y_vv * vx
-                acc[j, 6] += y_pv * py + y_vv * vy
         if fusion != FUSE_MEAN:
             for j in range(n_ids):
                 if not fused[j]:
