@@ -29,6 +29,7 @@ def _filter_loop(
     is_update: Any,
     snap_offsets: Any,
     snap_track: Any,
+    retired: Any,
     dt: float,
     qpp: float,
     qpv: float,
@@ -37,12 +38,17 @@ def _filter_loop(
     snap_state: Any,
     snap_cov: Any,
 ) -> None:  # pragma: no cover - compiled
-    """The node filters of a whole run; see ``crnsim.nodes._filter_loop_numpy``."""
+    """The node filters of a whole run; see ``crnsim.nodes._filter_loop_numpy``.
+
+    Unlike the numpy path it skips retired tracks, whose rows nobody reads again.
+    """
     two_dt = 2.0 * dt
     dt2 = dt * dt
     i = 0
     for n in range(begun.shape[0]):
         for t in range(begun[n]):
+            if retired[t] <= n:
+                continue
             state[t, 0] += dt * state[t, 2]
             state[t, 1] += dt * state[t, 3]
             pp = cov[t, 0]

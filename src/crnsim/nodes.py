@@ -186,16 +186,14 @@ def simulate_nodes(
 
     loop_args = (
         state, cov, track_of, z, var_of, meas_start, update_end, begun, is_update,
-        snap_offsets, snap_track, dt, *kalman.noise_terms(dt, sc.process_noise),
+        snap_offsets, snap_track, retired, dt, *kalman.noise_terms(dt, sc.process_noise),
         innovation, snap_state, snap_cov,
     )  # fmt: skip
     traced: list[pd.DataFrame] = []
     if use_kernel(engine) and not trace:
         _kernels.filter_loop(*loop_args)
     else:
-        _filter_loop_numpy(
-            *loop_args, trace=traced if trace else None, node=node, tgt=tgt, retired=retired
-        )
+        _filter_loop_numpy(*loop_args, trace=traced if trace else None, node=node, tgt=tgt)
 
     # --- interesting CPIs: an initiation, a retirement, or a large innovation ---------------
     interesting = np.zeros((n_cpi, m), dtype=bool)
@@ -264,6 +262,7 @@ def _filter_loop_numpy(
     is_update: BoolArray,
     snap_offsets: IntArray,
     snap_track: IntArray,
+    retired: IntArray,
     dt: float,
     qpp: float,
     qpv: float,
@@ -275,7 +274,6 @@ def _filter_loop_numpy(
     trace: list[pd.DataFrame] | None,
     node: IntArray,
     tgt: IntArray,
-    retired: IntArray,
 ) -> None:
     """The node filters of a whole run, CPI by CPI, on stacked rows (the reference path).
 
