@@ -21,7 +21,10 @@ def _filter_loop(
     state: Any,
     cov: Any,
     track_of: Any,
-    z: Any,
+    positions: Any,
+    rows: Any,
+    noise: Any,
+    sd_of: Any,
     var_of: Any,
     meas_start: Any,
     update_end: Any,
@@ -59,8 +62,9 @@ def _filter_loop(
             cov[t, 2] = vv + qvv
         for r in range(meas_start[n], update_end[n]):
             t = track_of[r]
-            rx = z[r, 0] - state[t, 0]
-            ry = z[r, 1] - state[t, 1]
+            row = rows[r]  # z = truth + noise·√σ, as the numpy path forms it
+            rx = (positions[row, 0] + noise[r, 0] * sd_of[r]) - state[t, 0]
+            ry = (positions[row, 1] + noise[r, 1] * sd_of[r]) - state[t, 1]
             pp = cov[t, 0]
             pv = cov[t, 1]
             var = var_of[r]
@@ -292,12 +296,14 @@ def _fusion_center_loop(
         for r in range(n_rows):
             trk = snap_track[rows[r]]
             reported[node_of[trk], target_of[trk]] = True
-        # 6. Retirement.
+        # 6. Retirement (only active tracks can be VISIBLE in the table).
         n_retired = 0
-        for j in range(n_ids):
+        for jj in range(n_act):
+            j = ids[jj]
             drop = False
-            for k in range(m):
-                if chosen[k] and visibility[k, j] == _VISIBLE and not reported[k, j]:
+            for c in range(n_sel):
+                k = sel[c]
+                if visibility[k, j] == _VISIBLE and not reported[k, j]:
                     drop = True
             if drop:
                 active[j] = False
@@ -309,8 +315,13 @@ def _fusion_center_loop(
         for r in range(n_rows):
             trk = snap_track[rows[r]]
             reported[node_of[trk], target_of[trk]] = False
-        for j in range(n_ids):
-            was_active[j] = active[j]  # 5's Ñ: active before this period's new tracks
+        n_known = 0
+        for jj in range(n_act):  # 5's Ñ: tracks active before this period's new ones
+            if active[ids[jj]]:
+                ids[n_known] = ids[jj]
+                n_known += 1
+        for jj in range(n_known):
+            was_active[ids[jj]] = True
         # 7. Fusion of open tracks; new ids start tracks. Group sums run in report order,
         # as the numpy rules' np.add.at does.
         n_kept = 0
@@ -380,12 +391,11 @@ def _fusion_center_loop(
                 state[j, 3] = f_pv * acc[j, 4] + f_vv * acc[j, 6]
                 cov[j, 0], cov[j, 1], cov[j, 2] = f_pp, f_pv, f_vv
         # 5. The table: Ñ over the tracks active before this period's new ones, then 𝒩.
-        for k in range(m):
-            if chosen[k]:
-                for j in range(n_ids):
-                    if was_active[j]:
-                        visibility[k, j] = _NOT_VISIBLE
-                        variances[k, j] = np.nan
+        for c in range(n_sel):
+            k = sel[c]
+            for jj in range(n_known):
+                visibility[k, ids[jj]] = _NOT_VISIBLE
+                variances[k, ids[jj]] = np.nan
         for r in range(n_kept):
             row = rows[r]
             trk = snap_track[row]
@@ -443,6 +453,8 @@ def _fusion_center_loop(
                 ucb_means[k] += (reward - ucb_means[k]) / ucb_counts[k]
         for j in range(n_ids):
             fused[j] = False
+        for jj in range(n_known):
+            was_active[ids[jj]] = False
         out_counts[i, 0] = n_kept
         out_counts[i, 1] = n_started
         out_counts[i, 2] = n_retired

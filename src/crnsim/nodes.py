@@ -152,13 +152,17 @@ def simulate_nodes(
     track_of, cpi_of = track_of[tm], cpi_of[tm]
     rows = truth.rows_start[tgt[track_of]] + (cpi_of - started[track_of])
     var_of = variance[track_of]
-    z = truth.position[rows] + rng.standard_normal((track_of.size, 2)) * np.sqrt(var_of)[:, None]
+    # z = truth + noise·√σ; the compiled kernel forms each z itself, in this same order.
+    noise = rng.standard_normal((track_of.size, 2))
+    sd_of = np.sqrt(var_of)
     meas_start = np.searchsorted(cpi_of, np.arange(n_cpi + 1), side="left")
 
     # --- initial state of every track: its first measurement, at rest -----------------------
     is_init = cpi_of == started[track_of]
     state = np.zeros((n_tracks, 4))
-    state[track_of[is_init], :2] = z[is_init]
+    state[track_of[is_init], :2] = (
+        truth.position[rows[is_init]] + noise[is_init] * sd_of[is_init, None]
+    )
     cov = np.column_stack((variance, np.zeros(n_tracks), np.full(n_tracks, sc.speed_max**2)))
     innovation = np.full(track_of.size, np.nan)
 
@@ -185,15 +189,17 @@ def simulate_nodes(
     snap_cov = np.empty((snap_track.size, 3))
 
     loop_args = (
-        state, cov, track_of, z, var_of, meas_start, update_end, begun, is_update,
+        state, cov, track_of, truth.position, rows, noise, sd_of, var_of, meas_start,
+        update_end, begun, is_update,
         snap_offsets, snap_track, retired, dt, *kalman.noise_terms(dt, sc.process_noise),
         innovation, snap_state, snap_cov,
     )  # fmt: skip
     traced: list[pd.DataFrame] = []
     if use_kernel(engine) and not trace:
         _kernels.filter_loop(*loop_args)
+        z: FloatArray | None = None
     else:
-        _filter_loop_numpy(*loop_args, trace=traced if trace else None, node=node, tgt=tgt)
+        z = _filter_loop_numpy(*loop_args, trace=traced if trace else None, node=node, tgt=tgt)
 
     # --- interesting CPIs: an initiation, a retirement, or a large innovation ---------------
     interesting = np.zeros((n_cpi, m), dtype=bool)
@@ -205,6 +211,7 @@ def simulate_nodes(
 
     history_trace = None
     if trace:
+        assert z is not None  # a trace always runs the numpy path, which returns z
         history_trace = {
             "measurements": pd.DataFrame(
                 {
@@ -231,8 +238,8 @@ def simulate_nodes(
         update_cpis=update_cpis,
         snapshot_offsets=snap_offsets,
         snap_track=snap_track,
-        snap_pos=snap_state[:, :2].copy(),
-        snap_vel=snap_state[:, 2:].copy(),
+        snap_pos=snap_state[:, :2],
+        snap_vel=snap_state[:, 2:],
         snap_cov=snap_cov,
         trace=history_trace,
     )
@@ -254,7 +261,10 @@ def _filter_loop_numpy(
     state: FloatArray,
     cov: FloatArray,
     track_of: IntArray,
-    z: FloatArray,
+    positions: FloatArray,
+    rows: IntArray,
+    noise: FloatArray,
+    sd_of: FloatArray,
     var_of: FloatArray,
     meas_start: IntArray,
     update_end: IntArray,
@@ -274,14 +284,16 @@ def _filter_loop_numpy(
     trace: list[pd.DataFrame] | None,
     node: IntArray,
     tgt: IntArray,
-) -> None:
+) -> FloatArray:
     """The node filters of a whole run, CPI by CPI, on stacked rows (the reference path).
 
     Tracks ``[0, begun[n])`` are predicted in CPI n; measurement rows
     ``meas_start[n] … update_end[n] − 1`` update their tracks; after an update CPI the
     snapshot rows of that period copy the held tracks' states. Writes ``innovation``,
-    ``snap_state`` and ``snap_cov`` in place.
+    ``snap_state`` and ``snap_cov`` in place; returns the measurements z (R, 2), truth
+    ``positions[rows]`` plus ``noise`` scaled by ``sd_of`` = √σ.
     """
+    z = positions[rows] + noise * sd_of[:, None]
     lo_list, hi_list, begun_list = meas_start[:-1].tolist(), update_end.tolist(), begun.tolist()
     n_cpi = len(begun_list)
     i = 0
@@ -296,9 +308,9 @@ def _filter_loop_numpy(
             innovation[lo:hi] = kalman.update_stacked(x, p, z[lo:hi], var_of[lo:hi])
             state[idx], cov[idx] = x, p
         if is_update[n]:
-            rows = slice(int(snap_offsets[i]), int(snap_offsets[i + 1]))
-            snap_state[rows] = state[snap_track[rows]]
-            snap_cov[rows] = cov[snap_track[rows]]
+            period = slice(int(snap_offsets[i]), int(snap_offsets[i + 1]))
+            snap_state[period] = state[snap_track[period]]
+            snap_cov[period] = cov[snap_track[period]]
             i += 1
         if trace is not None:
             held = np.flatnonzero(retired[: begun_list[n + 1] if n + 1 < n_cpi else None] > n)
@@ -307,6 +319,7 @@ def _filter_loop_numpy(
                     n, held, node, tgt, state, innovation, track_of, lo, int(meas_start[n + 1])
                 )
             )
+    return z
 
 
 def _trace_rows(
