@@ -37,7 +37,7 @@ import pandas as pd
 from crnsim import __version__
 from crnsim.errors import ConfigError
 from crnsim.io import write_atomic
-from crnsim.policies import POLICY_NAMES, make_policy
+from crnsim.policies import make_policy
 from crnsim.scenario import Scenario
 from crnsim.simulation import FC_FIELDS, prepare, run_fusion_center, simulate_network, streams
 
@@ -539,11 +539,6 @@ def assemble(grid: Grid, tasks: Iterable[Task], results: dict[str, pd.DataFrame]
     table["_order"] = [order[(i, p)] for i, p in zip(table["point"], table["policy"], strict=True)]
     table = table.sort_values(["_order", "run"], kind="stable", ignore_index=True)
     return table.drop(columns=["_order", "point"])
-
-
-def policies_known() -> tuple[str, ...]:
-    """Policy names a grid may use (``aoi`` also as ``aoi:METHOD``)."""
-    return POLICY_NAMES
 
 
 SWEEP_KEYS = {"runs", "seed", "policies", "scenario", "grid"}
