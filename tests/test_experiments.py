@@ -127,7 +127,10 @@ def test_resume_refuses_a_different_grid(tmp_path):
 def test_killed_sweep_resumes_to_the_same_table(tmp_path):
     sweep = tmp_path / "s.toml"
     sweep.write_text(
-        'runs = 12\nseed = 3\npolicies = ["aoi", "ucb"]\n[scenario]\nn_cpi = 1500\n'
+        # Solvers that run the Python fusion center, so that a task takes ~0.25 s and the
+        # kill lands mid-sweep (compiled tasks take ~0.05 s, close to the polling step).
+        'runs = 12\nseed = 3\npolicies = ["aoi:hungarian", "aoi:additive"]\n'
+        "[scenario]\nn_cpi = 1500\n"
         "[grid]\ncapacity = [2, 5]\n"
     )
     out = tmp_path / "out"
