@@ -46,23 +46,17 @@ def history():
     )
 
 
+def update_period(fc, h, pol, i):
+    """Update period i + 1 of the handcrafted history, every node available."""
+    return fc.update(t=i + 1, cpi=int(h.update_cpis[i]), available=np.ones(fc.scenario.n_nodes,
+                     dtype=bool), policy=pol, rng=np.random.default_rng(0), nodes=h,
+                     snapshot=h.snapshot(i), n_ids=2)  # fmt: skip
+
+
 def run(picks, **kw):
     sc = Scenario(n_nodes=2, capacity=1, **kw)
     fc, h, pol = FusionCenter(sc), history(), Scripted(picks)
-    ups = []
-    for i, cpi in enumerate(h.update_cpis):
-        ups.append(
-            fc.update(
-                t=i + 1,
-                cpi=int(cpi),
-                available=np.ones(2, dtype=bool),
-                policy=pol,
-                rng=np.random.default_rng(0),
-                nodes=h,
-                snapshot=h.snapshot(i),
-                n_ids=2,
-            )
-        )
+    ups = [update_period(fc, h, pol, i) for i in range(len(h.update_cpis))]
     return fc, ups, pol
 
 
@@ -104,16 +98,7 @@ def test_ages_in_cpis_and_prediction():
 def test_two_selected_nodes_are_averaged():
     sc = Scenario(n_nodes=2, capacity=2)
     fc, h, pol = FusionCenter(sc), history(), Scripted([[0, 1]])
-    fc.update(
-        t=1,
-        cpi=0,
-        available=np.ones(2, dtype=bool),
-        policy=pol,
-        rng=np.random.default_rng(0),
-        nodes=h,
-        snapshot=h.snapshot(0),
-        n_ids=2,
-    )
+    update_period(fc, h, pol, 0)
     # Target 1 is reported by rows 1 (x = 20) and 2 (x = 30): the mean is 25.
     np.testing.assert_allclose(fc.state[1, :2], [25.0, 1.5])
     # Both tracks are new this period, so node 1's not reporting target 0 leaves it UNKNOWN.
@@ -125,16 +110,7 @@ def test_a_track_started_by_another_node_stays_unknown():
     h = history()
     h = NodeHistory(**{**h.__dict__, "node": np.array([0, 0, 2])})
     fc, pol = FusionCenter(sc), Scripted([[0, 1]])
-    fc.update(
-        t=1,
-        cpi=0,
-        available=np.ones(3, dtype=bool),
-        policy=pol,
-        rng=np.random.default_rng(0),
-        nodes=h,
-        snapshot=h.snapshot(0),
-        n_ids=2,
-    )
+    update_period(fc, h, pol, 0)
     # Node 1 reported nothing, but both tracks are new this period: still UNKNOWN (step 5
     # comes before step 7).
     assert fc.visibility[1, :2].tolist() == [UNKNOWN, UNKNOWN]
@@ -144,14 +120,5 @@ def test_a_track_started_by_another_node_stays_unknown():
 def test_equal_covariances_fuse_to_the_mean_under_every_rule(rule):
     sc = Scenario(n_nodes=2, capacity=2, fusion=rule)
     fc, h, pol = FusionCenter(sc), history(), Scripted([[0, 1]])
-    fc.update(
-        t=1,
-        cpi=0,
-        available=np.ones(2, dtype=bool),
-        policy=pol,
-        rng=np.random.default_rng(0),
-        nodes=h,
-        snapshot=h.snapshot(0),
-        n_ids=2,
-    )
+    update_period(fc, h, pol, 0)
     np.testing.assert_allclose(fc.state[1, :2], [25.0, 1.5])

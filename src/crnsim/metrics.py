@@ -121,9 +121,9 @@ def build_tables(
     t = np.arange(1, u + 1)
     ids, period = raw.track_id, raw.track_period
     cpi = raw.cpi[period]
-    live = (truth.first[ids] <= cpi) & (cpi <= truth.last[ids])
-    lid, lperiod, lcpi = ids[live], period[live], cpi[live]
-    diff = raw.track_pos[live] - truth.position[truth.rows_start[lid] + (lcpi - truth.first[lid])]
+    live = truth.alive_at(ids, cpi)
+    lid, lperiod = ids[live], period[live]
+    diff = raw.track_pos[live] - truth.position[truth.rows_at(lid, cpi[live])]
     err = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
     age = raw.track_age
 

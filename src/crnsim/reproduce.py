@@ -18,7 +18,7 @@ import pandas as pd
 from scipy import stats
 
 from crnsim import __version__
-from crnsim.experiments import BLOCK_SECONDS, THRESHOLDS, Grid, run_grid, run_seed
+from crnsim.experiments import BLOCK_SECONDS, METRICS, THRESHOLDS, Grid, run_grid, run_seed
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate
 
@@ -100,17 +100,7 @@ def figure_tables(runs: pd.DataFrame, scenario: Scenario) -> dict[str, pd.DataFr
         )
     targets = series_table(aoi, "capacity", {"n_targets_t": "n_targets", "n_missed_t": "n_missed"})
     targets["unobservable"] = scenario.unobservable_floor
-    summary_cols = [
-        "policy",
-        "capacity",
-        "run",
-        "seed",
-        "mean_error",
-        "frac_under_5m",
-        "mean_age",
-        "mean_peak_age",
-        "mean_missed",
-    ]
+    summary_cols = ["policy", "capacity", "run", "seed", *METRICS]
     return {
         "fig2_capacity_ecdf": ecdf_table(aoi, "capacity"),
         "fig3_policy_ecdf": ecdf_table(at_c, "policy"),

@@ -78,12 +78,12 @@ class TargetHistory:
         """Number of live CPIs of each target."""
         return np.maximum(self.last - self.first + 1, 0)
 
-    def alive_at(self, ids: IntArray, cpi: int) -> BoolArray:
-        """Whether each target in ``ids`` is live in CPI ``cpi``."""
+    def alive_at(self, ids: IntArray, cpi: int | IntArray) -> BoolArray:
+        """Whether each target in ``ids`` is live in CPI ``cpi`` (a scalar or one per id)."""
         return (self.first[ids] <= cpi) & (cpi <= self.last[ids])
 
-    def rows_at(self, ids: IntArray, cpi: int) -> IntArray:
-        """Rows of targets ``ids``, all live in CPI ``cpi``."""
+    def rows_at(self, ids: IntArray, cpi: int | IntArray) -> IntArray:
+        """Rows of targets ``ids``, all live in CPI ``cpi`` (a scalar or one per id)."""
         return self.rows_start[ids] + (cpi - self.first[ids])
 
     def count_per_cpi(self, mask: BoolArray | None = None) -> IntArray:
