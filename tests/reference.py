@@ -191,10 +191,13 @@ def fusion_center_literal(
                 active[j]["age"] = 1.0
             else:
                 active[j]["age"] += elapsed if sc.age_unit == "cpi" else 1.0
-                if sc.between_updates == "predict":
-                    st, cv = active[j]["state"][None].copy(), active[j]["cov"][None].copy()
-                    kalman.predict(st, cv, sc.dt, sc.process_noise, steps=elapsed)
-                    active[j]["state"], active[j]["cov"] = st[0], cv[0]
+                if sc.between_updates == "predict":  # the textbook 4×4 prediction
+                    f = kalman.transition(sc.dt)
+                    q = kalman.process_covariance(sc.dt, sc.process_noise)
+                    x, p = active[j]["state"], kalman.covariance_matrix(active[j]["cov"][None])[0]
+                    for _ in range(elapsed):
+                        x, p = f @ x, f @ p @ f.T + q
+                    active[j]["state"], active[j]["cov"] = x, np.array([p[0, 0], p[0, 2], p[2, 2]])
         if hasattr(policy, "observe"):
             rows_r = [(k, j, v) for k in selected for j, _, _, v in reports[k] if j not in closed]
             policy.observe(

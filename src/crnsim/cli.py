@@ -135,7 +135,9 @@ def run(
     ] = None,
     engine: Annotated[
         str,
-        typer.Option(help="auto (compiled if numba is installed), numpy or numba: same results."),
+        typer.Option(
+            help="Kept for old scripts: auto, numpy and numba all run the one compiled engine."
+        ),
     ] = "auto",
 ) -> None:
     """Simulate one run and print its summary (mean error, tracks under 5 m, ages, misses)."""
@@ -158,9 +160,9 @@ def run(
                     raise ConfigError(f"{flag} applies only to policy 'ucb', not {policy!r}")
                 options[key] = value
         pol = make_policy(policy, method, **options)
-        from crnsim.nodes import use_kernel
+        from crnsim.simulation import check_engine
 
-        use_kernel(engine)
+        check_engine(engine)
     except ConfigError as exc:
         fail(str(exc))
     result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)

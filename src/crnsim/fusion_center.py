@@ -1,253 +1,377 @@
-"""The fusion center: polling, selection, the visibility table, retirement, fusion and ages.
+"""The fusion center: polling, the visibility table, retirement, fusion and ages.
 
-One :meth:`FusionCenter.update` is one update period of the paper's Algorithm 2. FC tracks
-are indexed by target id (assignment is perfect and ids are never reused), so per-track
-state and the visibility table are arrays over ids that only grow.
+One update period of the paper's Algorithm 2 (MODEL.md steps 1–8) is three compiled steps:
+:func:`poll` (step 1, the availability set), the policy's selection (step 2, in
+:mod:`crnsim.policies`), and :func:`apply` (steps 3–8). :func:`gather` gives a policy what the
+FC knows. The engine (:mod:`crnsim.engine`) calls these same functions whether the whole
+period loop is compiled (the built-in policies) or driven from Python (any other policy).
+
+FC tracks are indexed by target id (assignment is perfect and ids are never reused); the
+active ones are kept in a compact, ascending list, so that every step costs in proportion to
+the active tracks and the reports, never to every id ever seen.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import namedtuple
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from crnsim import kalman
-from crnsim.fusion import make_rule
-from crnsim.nodes import NodeHistory
-from crnsim.policies.base import (
-    NOT_VISIBLE,
-    UNKNOWN,
-    VISIBLE,
-    Reports,
-    make_view,
-    validate_selection,
-)
+from crnsim.engine.jit import njit
+from crnsim.fusion import CODES, fuse_groups
+from crnsim.policies.base import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
 
+#: The FC's state, id-indexed arrays and the compact list of active ids.
+#:
+#: active, closed : (N,) bool — active FC tracks (𝒩̂) and tracks retired for good;
+#: state (N, 4), cov (N, 3) — fused estimates and factored covariances; age (N,) — Δ_j;
+#: visibility (M, N) int8 — VISIBLE (𝒩_k,FC), NOT_VISIBLE (Ñ_k,FC) or UNKNOWN;
+#: variances (M, N) — last reported variance, NaN unless VISIBLE; ids (N,) — the active ids,
+#: ascending, ``ids[:counters[0]]``; counters — (n_active, last update CPI);
+#: last_selected (M,) — CPI of each node's last selection; the rest is scratch.
+FCState = namedtuple(
+    "FCState",
+    "active closed state cov age visibility variances ids counters last_selected "
+    "chosen reported fused was_active scratch_ids",
+)
 
-@dataclass
-class Update:
-    """What happened in one update period (the raw material of the metrics)."""
+#: Scalars of the FC, as one float array: see :func:`fc_params`.
+P_NODES, P_FLAG_HOLD, P_FUSION, P_AGE_CPI, P_PREDICT, P_REPORT_FILTER, P_DT = range(7)
+P_QPP, P_QPV, P_QVV = 7, 8, 9
 
-    t: int
-    cpi: int
-    selected: IntArray
-    available: BoolArray
-    active_ids: IntArray
-    """(J,) ids of the FC's active tracks after step 8."""
-    ages: FloatArray
-    """(J,) Δ_j[t] of those tracks."""
-    peak_ids: IntArray
-    """(p,) tracks whose age was reset to 1 in this period (new tracks excluded)."""
-    peak_ages: FloatArray
-    """(p,) the age each of them had just before the reset, Δ_j[t − 1]."""
-    n_reports: int
-    n_started: int
-    n_retired: int
-    n_ignored: int = 0
-    """Report rows of tracks the FC had already retired (ignored; 0 in this model)."""
+#: The record of a run: per period (selected (U, C), available (U, M), counts (U, 4):
+#: reports, started, retired, ignored); per (period, active track) after step 8
+#: (track_period, track_id, track_age, track_pos (A, 2)); per age reset (peak_period,
+#: peak_id, peak_age); used = (track rows, peak rows) written.
+Record = namedtuple(
+    "Record",
+    "selected available counts track_period track_id track_age track_pos "
+    "peak_period peak_id peak_age used",
+)
+
+#: What the selected nodes reported in the last period (for ``observe``): node (R,),
+#: track id (R,), variance (R,), and n = (rows, active tracks after the period).
+Reports = namedtuple("Reports", "node track_id variance n")
 
 
-class FusionCenter:
-    """The FC's state: active tracks, their fused estimates and ages, the visibility table.
+def fc_params(sc: Scenario) -> FloatArray:
+    """The FC's scalars as the float array the kernels take."""
+    p = np.zeros(10)
+    p[P_NODES] = sc.n_nodes
+    p[P_FLAG_HOLD] = sc.flag_hold
+    p[P_FUSION] = CODES[sc.fusion]
+    p[P_AGE_CPI] = sc.age_unit == "cpi"
+    p[P_PREDICT] = sc.between_updates == "predict"
+    p[P_REPORT_FILTER] = sc.report_variance == "filter"
+    p[P_DT] = sc.dt
+    p[P_QPP], p[P_QPV], p[P_QVV] = kalman.noise_terms(sc.dt, sc.process_noise)
+    return p
 
-    Attributes
-    ----------
-    active : (n_ids,) bool
-        Active FC tracks (the paper's 𝒩̂).
-    closed : (n_ids,) bool
-        Tracks the FC has retired; reports of them are ignored (ids are never reused).
-    state : (n_ids, 4)
-        Fused estimates [x, y, vx, vy].
-    cov : (n_ids, 3)
-        Fused factored covariances.
-    age : (n_ids,) float
-        Δ_j of each track.
-    visibility : (M, n_ids) int8
-        The table: VISIBLE (𝒩_k,FC), NOT_VISIBLE (Ñ_k,FC) or UNKNOWN.
-    variances : (M, n_ids) float
-        Last reported variance per (node, track); NaN unless VISIBLE.
+
+def new_state(n_nodes: int, n_ids: int) -> Any:
+    """An empty FC for ``n_ids`` target ids."""
+    n = max(n_ids, 1)
+    return FCState(
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros((n, 4)),
+        np.zeros((n, 3)),
+        np.zeros(n),
+        np.full((n_nodes, n), UNKNOWN, dtype=np.int8),
+        np.full((n_nodes, n), np.nan),
+        np.zeros(n, dtype=np.intp),
+        np.array([0, -1], dtype=np.intp),
+        np.full(n_nodes, -1, dtype=np.intp),
+        np.zeros(n_nodes, dtype=np.bool_),
+        np.zeros((n_nodes, n), dtype=np.bool_),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n, dtype=np.bool_),
+        np.zeros(n, dtype=np.intp),
+    )
+
+
+def new_reports(n_snapshot: int) -> Any:
+    """Scratch for one period's reports."""
+    n = max(n_snapshot, 1)
+    return Reports(np.zeros(n, np.intp), np.zeros(n, np.intp), np.zeros(n), np.zeros(2, np.intp))
+
+
+@njit
+def poll(fc: Any, last_event: IntArray, cpi: int, flag_hold: int, available: BoolArray) -> None:
+    """Step 1: 𝒜[t] into ``available`` (M,).
+
+    Algorithm 1's flag in closed form (docs/model.md): A_k is raised iff node k had an
+    interesting CPI after its last selection and fewer than a_max CPIs ago. ``last_event``
+    (M,) is each node's last interesting CPI.
     """
+    for k in range(available.shape[0]):
+        last = last_event[k]
+        available[k] = (last > fc.last_selected[k]) and (cpi - last < flag_hold)
 
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = scenario
-        self.rule = make_rule(scenario.fusion)
-        self.n_ids = 0
-        self.active: BoolArray = np.zeros(0, dtype=bool)
-        self.closed: BoolArray = np.zeros(0, dtype=bool)
-        self.state: FloatArray = np.zeros((0, 4))
-        self.cov: FloatArray = np.zeros((0, 3))
-        self.age: FloatArray = np.zeros(0)
-        m = scenario.n_nodes
-        self.visibility: npt.NDArray[np.int8] = np.zeros((m, 0), dtype=np.int8)
-        self.variances: FloatArray = np.zeros((m, 0))
-        self.active_ids: IntArray = np.zeros(0, dtype=np.intp)
-        self.last_cpi = -1
 
-    def _grow(self, n_ids: int) -> None:
-        cap = self.active.shape[0]
-        if n_ids <= cap:
-            self.n_ids = max(self.n_ids, n_ids)
-            return
-        new = max(n_ids, 2 * cap, 64)
-        pad = new - cap
-        self.active = np.concatenate((self.active, np.zeros(pad, dtype=bool)))
-        self.closed = np.concatenate((self.closed, np.zeros(pad, dtype=bool)))
-        self.state = np.concatenate((self.state, np.zeros((pad, 4))))
-        self.cov = np.concatenate((self.cov, np.zeros((pad, 3))))
-        self.age = np.concatenate((self.age, np.zeros(pad)))
-        m = self.visibility.shape[0]
-        self.visibility = np.concatenate(
-            (self.visibility, np.full((m, pad), UNKNOWN, dtype=np.int8)), axis=1
-        )
-        self.variances = np.concatenate((self.variances, np.full((m, pad), np.nan)), axis=1)
-        self.n_ids = n_ids
+@njit
+def gather(fc: Any, ages: FloatArray, visibility: Any, variances: FloatArray) -> None:
+    """What a policy sees: ages (J,), visibility (M, J) and variances (M, J) of the active
+    tracks, in ascending id order."""
+    for jj in range(fc.counters[0]):
+        j = fc.ids[jj]
+        ages[jj] = fc.age[j]
+        for k in range(visibility.shape[0]):
+            visibility[k, jj] = fc.visibility[k, j]
+            variances[k, jj] = fc.variances[k, j]
 
-    def update(
-        self,
-        *,
-        t: int,
-        cpi: int,
-        available: BoolArray,
-        policy: Any,
-        rng: np.random.Generator,
-        nodes: NodeHistory,
-        snapshot: slice,
-        n_ids: int,
-    ) -> Update:
-        """Run update period ``t`` after CPI ``cpi`` (Algorithm 2, MODEL.md steps 1–8).
 
-        Parameters
-        ----------
-        available : (M,) bool
-            The availability set 𝒜[t] from the nodes' flags.
-        policy
-            Object with ``select(view, rng)``; ``observe(reports)`` is called if present.
-        nodes, snapshot
-            The nodes' history, and the rows of its snapshot at the end of CPI ``cpi``.
-        n_ids
-            Number of target ids created so far (sizes the id-indexed arrays).
-        """
-        sc = self.scenario
-        m = sc.n_nodes
-        self._grow(n_ids)
-        ids = self.active_ids
-        elapsed = cpi - self.last_cpi if self.last_cpi >= 0 else 1
-        self.last_cpi = cpi
+@njit
+def check_selection(selected: IntArray, n_nodes: int, chosen: BoolArray) -> int:
+    """0 if ``selected`` is distinct nodes in [0, M); 1 if out of range, 2 if repeated."""
+    for k in range(n_nodes):
+        chosen[k] = False
+    for c in range(selected.shape[0]):
+        k = selected[c]
+        if k < 0 or k >= n_nodes:
+            return 1
+        if chosen[k]:
+            return 2
+        chosen[k] = True
+    return 0
 
-        # 1-2. Poll and select, from what the FC knows only.
-        view = make_view(
-            t=t,
-            cpi=cpi,
-            capacity=sc.n_selected,
-            available=available.copy(),
-            track_ids=ids.copy(),
-            ages=self.age[ids],
-            visibility=self.visibility[:, ids],
-            variances=self.variances[:, ids],
-            scenario=sc,
-        )
-        selected = validate_selection(policy.select(view, rng), view, type(policy).__name__)
-        chosen = np.zeros(m, dtype=bool)
-        chosen[selected] = True
 
-        # 4. Reports: every track each selected node holds.
-        tracks = nodes.snap_track[snapshot]
-        rows = snapshot.start + np.flatnonzero(chosen[nodes.node[tracks]])
-        tracks = nodes.snap_track[rows]
-        r_node, r_id = nodes.node[tracks], nodes.target[tracks]
-        if sc.report_variance == "filter":
-            r_var = nodes.snap_cov[rows, 0]
+@njit
+def apply(
+    fc: Any,
+    prm: FloatArray,
+    cpi: int,
+    period: int,
+    selected: IntArray,
+    snap_lo: int,
+    snap_hi: int,
+    snap_track: IntArray,
+    snap_state: FloatArray,
+    snap_cov: FloatArray,
+    node_of: IntArray,
+    target_of: IntArray,
+    sigma_of: FloatArray,
+    rec: Any,
+    rep: Any,
+) -> None:  # pragma: no cover - compiled
+    """Steps 3–8 of update period ``period`` (0-based) after CPI ``cpi``, and its record.
+
+    ``selected`` (C,) is K[t], already checked. The snapshot rows ``snap_lo … snap_hi − 1``
+    are the tracks the nodes hold; ``node_of``, ``target_of``, ``sigma_of`` describe each
+    node track. The caller makes sure ``rec`` has room for ``counters[0] + snap_hi − snap_lo``
+    more track and peak rows, and ``rep`` for ``snap_hi − snap_lo`` rows. Fills ``rep``
+    with the reports, for the policy's ``observe``.
+    """
+    m = fc.last_selected.shape[0]
+    last_cpi = fc.counters[1]
+    elapsed = cpi - last_cpi if last_cpi >= 0 else 1
+    fc.counters[1] = cpi
+    n_act = fc.counters[0]
+    ids = fc.ids
+    n_sel = selected.shape[0]
+    # 3. Selected flags are lowered (the flag is in closed form: remember the CPI).
+    for k in range(m):
+        fc.chosen[k] = False
+    for c in range(n_sel):
+        fc.chosen[selected[c]] = True
+        fc.last_selected[selected[c]] = cpi
+        rec.selected[period, c] = selected[c]
+    # 4. Reports: every track each selected node holds, in snapshot order.
+    rows = np.empty(snap_hi - snap_lo, dtype=np.intp)
+    n_rows = 0
+    for row in range(snap_lo, snap_hi):
+        if fc.chosen[node_of[snap_track[row]]]:
+            rows[n_rows] = row
+            n_rows += 1
+    for r in range(n_rows):
+        trk = snap_track[rows[r]]
+        fc.reported[node_of[trk], target_of[trk]] = True
+    # 6. Retirement: a track a selected node reported before and no longer reports (only
+    # active tracks can be VISIBLE in the table).
+    n_retired = 0
+    n_known = 0
+    for jj in range(n_act):
+        j = ids[jj]
+        drop = False
+        for c in range(n_sel):
+            k = selected[c]
+            if fc.visibility[k, j] == VISIBLE and not fc.reported[k, j]:
+                drop = True
+        if drop:
+            fc.active[j] = False
+            fc.closed[j] = True
+            n_retired += 1
+            for k in range(m):
+                fc.visibility[k, j] = UNKNOWN
+                fc.variances[k, j] = np.nan
+        else:  # 5's Ñ: the tracks active before this period's new ones
+            ids[n_known] = j
+            n_known += 1
+            fc.was_active[j] = True
+    for r in range(n_rows):
+        trk = snap_track[rows[r]]
+        fc.reported[node_of[trk], target_of[trk]] = False
+    # 7. Fusion of the reports of open tracks; an id the FC lacks starts a track.
+    group = np.empty(n_rows, dtype=np.intp)
+    slot = fc.scratch_ids  # fused id of each group, in order of first report
+    n_kept = 0
+    n_groups = 0
+    for r in range(n_rows):
+        j = target_of[snap_track[rows[r]]]
+        if fc.closed[j]:
+            continue
+        rows[n_kept] = rows[r]
+        if not fc.fused[j]:
+            fc.fused[j] = True
+            slot[n_groups] = j
+            n_groups += 1
+        n_kept += 1
+    # Groups in ascending id order, so that sums and records do not depend on report order.
+    order = np.sort(slot[:n_groups])
+    gid = np.empty(n_groups, dtype=np.intp)
+    for g in range(n_groups):
+        slot[order[g]] = g  # slot is indexed by id from here on: id -> group
+    for g in range(n_groups):
+        gid[g] = order[g]
+    r_state = np.empty((n_kept, 4))
+    r_cov = np.empty((n_kept, 3))
+    report_filter = prm[P_REPORT_FILTER] != 0.0
+    for r in range(n_kept):
+        row = rows[r]
+        trk = snap_track[row]
+        j = target_of[trk]
+        group[r] = slot[j]
+        for c in range(4):
+            r_state[r, c] = snap_state[row, c]
+        for c in range(3):
+            r_cov[r, c] = snap_cov[row, c]
+        rep.node[r] = node_of[trk]
+        rep.track_id[r] = j
+        rep.variance[r] = snap_cov[row, 0] if report_filter else sigma_of[trk]
+    f_state = np.empty((n_groups, 4))
+    f_cov = np.empty((n_groups, 3))
+    fuse_groups(int(prm[P_FUSION]), group[:n_kept], n_groups, r_state, r_cov, f_state, f_cov)
+    n_started = 0
+    peaks = rec.used[1]
+    for g in range(n_groups):
+        j = gid[g]
+        for c in range(4):
+            fc.state[j, c] = f_state[g, c]
+        for c in range(3):
+            fc.cov[j, c] = f_cov[g, c]
+        if fc.was_active[j]:  # 8's peaks: the age just before the reset
+            rec.peak_period[peaks] = period
+            rec.peak_id[peaks] = j
+            rec.peak_age[peaks] = fc.age[j]
+            peaks += 1
         else:
-            r_var = nodes.variance[tracks]
+            fc.active[j] = True
+            n_started += 1
+    rec.used[1] = peaks
+    # 5. The table: Ñ over the tracks active before this period's new ones, then 𝒩.
+    for c in range(n_sel):
+        k = selected[c]
+        for jj in range(n_known):
+            fc.visibility[k, ids[jj]] = NOT_VISIBLE
+            fc.variances[k, ids[jj]] = np.nan
+    for r in range(n_kept):
+        k, j = rep.node[r], rep.track_id[r]
+        fc.visibility[k, j] = VISIBLE
+        fc.variances[k, j] = rep.variance[r]
+    # The active list: the known tracks merged with the new ones, ascending.
+    n_new = n_known + n_started
+    merged = np.empty(n_new, dtype=np.intp)
+    a, b, o = 0, 0, 0
+    while o < n_new:
+        while b < n_groups and fc.was_active[gid[b]]:
+            b += 1
+        if b >= n_groups or (a < n_known and ids[a] < gid[b]):
+            merged[o] = ids[a]
+            a += 1
+        else:
+            merged[o] = gid[b]
+            b += 1
+        o += 1
+    ids[:n_new] = merged
+    fc.counters[0] = n_new
+    # 8. Ages; tracks not updated are held, or predicted forward. Then the record.
+    age_cpi = prm[P_AGE_CPI] != 0.0
+    predict = prm[P_PREDICT] != 0.0
+    dt, qpp, qpv, qvv = prm[P_DT], prm[P_QPP], prm[P_QPV], prm[P_QVV]
+    rows_out = rec.used[0]
+    for jj in range(n_new):
+        j = ids[jj]
+        if fc.fused[j]:
+            fc.age[j] = 1.0
+        else:
+            fc.age[j] += elapsed if age_cpi else 1.0
+            if predict:
+                for _ in range(elapsed):
+                    kalman.predict_row(fc.state, fc.cov, j, dt, qpp, qpv, qvv)
+        rec.track_period[rows_out] = period
+        rec.track_id[rows_out] = j
+        rec.track_age[rows_out] = fc.age[j]
+        rec.track_pos[rows_out, 0] = fc.state[j, 0]
+        rec.track_pos[rows_out, 1] = fc.state[j, 1]
+        rows_out += 1
+    rec.used[0] = rows_out
+    for g in range(n_groups):
+        fc.fused[gid[g]] = False
+    for jj in range(n_new):
+        fc.was_active[ids[jj]] = False
+    rec.counts[period, 0] = n_kept
+    rec.counts[period, 1] = n_started
+    rec.counts[period, 2] = n_retired
+    rec.counts[period, 3] = n_rows - n_kept
+    rep.n[0] = n_kept
+    rep.n[1] = n_new
 
-        # 6. Retirement: a track a selected node reported before and no longer reports.
-        sel_rows = np.flatnonzero(chosen)
-        slot = np.full(m, -1, dtype=np.intp)
-        slot[sel_rows] = np.arange(sel_rows.size)
-        reported = np.zeros((sel_rows.size, self.n_ids), dtype=bool)
-        reported[slot[r_node], r_id] = True
-        before = self.visibility[sel_rows, : self.n_ids] == VISIBLE
-        dropped = np.flatnonzero((before & ~reported).any(axis=0))
-        if dropped.size:
-            self.active[dropped] = False
-            self.closed[dropped] = True
-            self.visibility[:, dropped] = UNKNOWN
-            self.variances[:, dropped] = np.nan
 
-        # 5. (written below) Ñ_k,FC covers the tracks active before this period's new ones:
-        # a track another node starts now stays UNKNOWN for node k, as in MODEL.md's order.
-        known_ids = ids[self.active[ids]]
+def new_record(n_periods: int, n_selected: int, n_nodes: int, capacity: int) -> Any:
+    """An empty :data:`Record` with room for ``capacity`` track and peak rows."""
+    cap = max(capacity, 16)
+    return Record(
+        np.zeros((n_periods, n_selected), dtype=np.intp),
+        np.zeros((n_periods, n_nodes), dtype=np.bool_),
+        np.zeros((n_periods, 4), dtype=np.intp),
+        np.zeros(cap, dtype=np.intp),
+        np.zeros(cap, dtype=np.intp),
+        np.zeros(cap),
+        np.zeros((cap, 2)),
+        np.zeros(cap, dtype=np.intp),
+        np.zeros(cap, dtype=np.intp),
+        np.zeros(cap),
+        np.zeros(2, dtype=np.intp),
+    )
 
-        # 7. Fusion of the reports of tracks still open; unknown ids start new tracks.
-        keep = ~self.closed[r_id]
-        n_ignored = int(keep.size - keep.sum())
-        rows, r_node, r_id, r_var = rows[keep], r_node[keep], r_id[keep], r_var[keep]
-        present = np.zeros(self.n_ids, dtype=bool)  # ids are small integers: no sort needed
-        present[r_id] = True
-        fused_ids = np.flatnonzero(present)
-        group = np.cumsum(present)[r_id] - 1
-        started = fused_ids[~self.active[fused_ids]]
-        refreshed = fused_ids[self.active[fused_ids]]
-        if fused_ids.size:
-            pos, vel, cov = self.rule(
-                group,
-                fused_ids.size,
-                nodes.snap_pos[rows],
-                nodes.snap_vel[rows],
-                nodes.snap_cov[rows],
-            )
-            self.state[fused_ids, :2], self.state[fused_ids, 2:] = pos, vel
-            self.cov[fused_ids] = cov
-        self.active[started] = True
 
-        # 5. The visibility table: 𝒩_k,FC ← what node k reported, Ñ_k,FC ← the rest.
-        self.active_ids = np.flatnonzero(self.active[: self.n_ids])
-        self.visibility[np.ix_(sel_rows, known_ids)] = NOT_VISIBLE
-        self.variances[np.ix_(sel_rows, known_ids)] = np.nan
-        self.visibility[r_node, r_id] = VISIBLE
-        self.variances[r_node, r_id] = r_var
+def grow_record(rec: Any, need: int) -> Any:
+    """``rec`` with room for at least ``need`` more track and peak rows (doubling)."""
+    used_t, used_p = int(rec.used[0]), int(rec.used[1])
+    cap = rec.track_id.shape[0]
+    if used_t + need <= cap and used_p + need <= rec.peak_id.shape[0]:
+        return rec
+    new = max(2 * cap, used_t + need, used_p + need)
 
-        # 8. Ages; tracks not updated are held, or predicted forward.
-        peak_ages = self.age[refreshed].copy()
-        stale = self.active.copy()
-        stale[fused_ids] = False
-        stale_ids = np.flatnonzero(stale[: self.n_ids])
-        self.age[stale_ids] += elapsed if sc.age_unit == "cpi" else 1.0
-        self.age[fused_ids] = 1.0
-        if sc.between_updates == "predict" and stale_ids.size:
-            state, cov = self.state[stale_ids], self.cov[stale_ids]
-            kalman.predict(state, cov, sc.dt, sc.process_noise, steps=elapsed)
-            self.state[stale_ids], self.cov[stale_ids] = state, cov
+    def grown(a: np.ndarray, used: int) -> np.ndarray:
+        out = np.zeros((new, *a.shape[1:]), dtype=a.dtype)
+        out[:used] = a[:used]
+        return out
 
-        if hasattr(policy, "observe"):
-            policy.observe(
-                Reports(
-                    t=t,
-                    selected=selected,
-                    node=r_node,
-                    track_id=r_id,
-                    variance=r_var,
-                    n_tracks=int(self.active_ids.size),
-                )
-            )
-        return Update(
-            t=t,
-            cpi=cpi,
-            selected=selected,
-            available=available.copy(),
-            active_ids=self.active_ids,
-            ages=self.age[self.active_ids],
-            peak_ids=refreshed,
-            peak_ages=peak_ages,
-            n_reports=int(rows.size),
-            n_started=int(started.size),
-            n_retired=int(dropped.size),
-            n_ignored=n_ignored,
-        )
+    return rec._replace(
+        track_period=grown(rec.track_period, used_t),
+        track_id=grown(rec.track_id, used_t),
+        track_age=grown(rec.track_age, used_t),
+        track_pos=grown(rec.track_pos, used_t),
+        peak_period=grown(rec.peak_period, used_p),
+        peak_id=grown(rec.peak_id, used_p),
+        peak_age=grown(rec.peak_age, used_p),
+    )

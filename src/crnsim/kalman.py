@@ -12,8 +12,12 @@ States are rows ``[x, y, vx, vy]`` of an (n, 4) array; covariances rows of an (n
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
+
+from crnsim.engine.jit import njit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -46,11 +50,91 @@ def noise_terms(dt: float, q: float) -> tuple[float, float, float]:
     return q * dt**4 / 4.0, q * dt**3 / 2.0, q * dt**2
 
 
-def predict(state: FloatArray, cov: FloatArray, dt: float, q: float, steps: int = 1) -> None:
-    """Predict tracks ``steps`` CPIs ahead, in place.
+#: Relative margin by which a covariance is kept away from singular: p_vv ≥ (1 + ε) p_pv²/p_pp.
+#: In exact arithmetic every covariance the filter holds is positive definite; in floating
+#: point, extreme but valid scenarios (σ ≤ 1e-10 with q = 0) can round one onto or past
+#: singular. The margin is far below any covariance a realistic scenario reaches, so it
+#: changes nothing there (docs/model.md, "Numerics").
+DEFINITE_MARGIN = 1e-9
 
-    The arithmetic is elementwise and in a fixed order, the same as in the compiled
-    kernel, so that both give bit-identical results.
+
+@njit(inline=True)
+def keep_definite(cov: FloatArray, t: int) -> None:
+    """Raise p_vv of row ``t`` just enough that B = [[p_pp, p_pv], [p_pv, p_vv]] is definite."""
+    pp = cov[t, 0]
+    pv = cov[t, 1]
+    floor = pv * pv / pp * (1.0 + DEFINITE_MARGIN)
+    if cov[t, 2] <= floor:
+        cov[t, 2] = floor if floor > 0.0 else 1e-300
+
+
+@njit(inline=True)
+def predict_row(
+    state: FloatArray, cov: FloatArray, t: int, dt: float, qpp: float, qpv: float, qvv: float
+) -> None:
+    """Predict row ``t`` one CPI ahead, in place: x ← F x, B ← F₂ B F₂ᵀ + Q₂.
+
+    ``(qpp, qpv, qvv)`` is the factored Q of :func:`noise_terms`. This and
+    :func:`update_row` are the only implementation of the filter: the node stage, the fusion
+    center's prediction and the stacked helpers below all call them.
+    """
+    state[t, 0] += dt * state[t, 2]
+    state[t, 1] += dt * state[t, 3]
+    pp = cov[t, 0]
+    pv = cov[t, 1]
+    vv = cov[t, 2]
+    cov[t, 0] = pp + 2.0 * dt * pv + dt * dt * vv + qpp
+    cov[t, 1] = pv + dt * vv + qpv
+    cov[t, 2] = vv + qvv
+    keep_definite(cov, t)
+
+
+@njit(inline=True)
+def update_row(
+    state: FloatArray, cov: FloatArray, t: int, zx: float, zy: float, variance: float
+) -> float:
+    """Update predicted row ``t`` with the position measurement (zx, zy), R = σ·I₂, in place.
+
+    Returns the innovation magnitude ‖z − H·x_pred‖.
+    """
+    rx = zx - state[t, 0]
+    ry = zy - state[t, 1]
+    pp = cov[t, 0]
+    pv = cov[t, 1]
+    s = pp + variance
+    k_pos = pp / s  # the gain, the same on both axes
+    k_vel = pv / s
+    state[t, 0] += k_pos * rx
+    state[t, 1] += k_pos * ry
+    state[t, 2] += k_vel * rx
+    state[t, 3] += k_vel * ry
+    cov[t, 2] -= k_vel * pv
+    shrink = variance / s
+    cov[t, 1] = pv * shrink
+    cov[t, 0] = pp * shrink
+    keep_definite(cov, t)
+    return math.sqrt(rx * rx + ry * ry)
+
+
+@njit
+def _predict_rows(
+    state: FloatArray, cov: FloatArray, dt: float, qpp: float, qpv: float, qvv: float, steps: int
+) -> None:
+    for t in range(state.shape[0]):
+        for _ in range(steps):
+            predict_row(state, cov, t, dt, qpp, qpv, qvv)
+
+
+@njit
+def _update_rows(
+    state: FloatArray, cov: FloatArray, z: FloatArray, variance: FloatArray, out: FloatArray
+) -> None:
+    for t in range(state.shape[0]):
+        out[t] = update_row(state, cov, t, z[t, 0], z[t, 1], variance[t])
+
+
+def predict(state: FloatArray, cov: FloatArray, dt: float, q: float, steps: int = 1) -> None:
+    """Predict stacked tracks ``steps`` CPIs ahead, in place (calls :func:`predict_row`).
 
     Parameters
     ----------
@@ -63,22 +147,7 @@ def predict(state: FloatArray, cov: FloatArray, dt: float, q: float, steps: int 
     steps
         Number of CPIs.
     """
-    terms = noise_terms(dt, q)
-    for _ in range(steps):
-        predict_terms(state, cov, dt, *terms)
-
-
-def predict_terms(
-    state: FloatArray, cov: FloatArray, dt: float, qpp: float, qpv: float, qvv: float
-) -> None:
-    """One CPI of :func:`predict`, with the factored Q given as (q_pp, q_pv, q_vv)."""
-    state[:, :2] += dt * state[:, 2:]
-    pp, pv, vv = cov[:, 0], cov[:, 1], cov[:, 2]
-    new_pp = pp + (2.0 * dt) * pv + (dt * dt) * vv + qpp
-    new_pv = pv + dt * vv + qpv
-    cov[:, 2] = vv + qvv
-    cov[:, 1] = new_pv
-    cov[:, 0] = new_pp
+    _predict_rows(state, cov, float(dt), *noise_terms(dt, q), int(steps))
 
 
 def update_stacked(
@@ -102,18 +171,15 @@ def update_stacked(
     (n,) float
         Innovation magnitudes ‖z − H·x_pred‖.
     """
-    resid = z - state[:, :2]
-    pp, pv = cov[:, 0], cov[:, 1]
-    s = pp + variance
-    k_pos = pp / s  # the gain, the same on both axes
-    k_vel = pv / s
-    state[:, :2] += k_pos[:, None] * resid
-    state[:, 2:] += k_vel[:, None] * resid
-    cov[:, 2] -= k_vel * pv
-    shrink = variance / s
-    cov[:, 1] = pv * shrink
-    cov[:, 0] = pp * shrink
-    return np.sqrt(resid[:, 0] * resid[:, 0] + resid[:, 1] * resid[:, 1])
+    out = np.empty(state.shape[0])
+    _update_rows(
+        state,
+        cov,
+        np.ascontiguousarray(z, dtype=np.float64),
+        np.ascontiguousarray(variance, dtype=np.float64),
+        out,
+    )
+    return out
 
 
 def covariance_matrix(cov: FloatArray) -> FloatArray:

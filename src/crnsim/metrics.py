@@ -14,7 +14,6 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from crnsim.fusion_center import FusionCenter, Update
 from crnsim.targets import TargetHistory
 
 FloatArray = npt.NDArray[np.float64]
@@ -30,7 +29,7 @@ class RawRecord:
     """What one run's fusion center recorded, before any reduction.
 
     Every table of :class:`crnsim.RunResult` is built from this by :func:`build_tables`, the
-    same way whichever engine filled it, so the tables are bit-identical across engines.
+    same way whichever driver filled it.
 
     Attributes
     ----------
@@ -67,50 +66,22 @@ class RawRecord:
     peak_age: FloatArray
 
 
-class Recorder:
-    """Collects a :class:`RawRecord` from the Python fusion center, one update at a time."""
-
-    def __init__(self, n_nodes: int, n_selected: int) -> None:
-        self.n_nodes, self.n_selected = n_nodes, n_selected
-        self.cpi: list[int] = []
-        self.selected: list[IntArray] = []
-        self.available: list[BoolArray] = []
-        self.counts: list[tuple[int, int, int, int]] = []
-        self.tracks: list[tuple[IntArray, FloatArray, FloatArray]] = []
-        self.peaks: list[tuple[IntArray, FloatArray]] = []
-
-    def record(self, upd: Update, fc: FusionCenter) -> None:
-        """Keep what update period ``upd.t`` left: selection, tracks, ages, positions, peaks."""
-        self.cpi.append(upd.cpi)
-        self.selected.append(upd.selected)
-        self.available.append(upd.available)
-        self.counts.append((upd.n_reports, upd.n_started, upd.n_retired, upd.n_ignored))
-        ids = upd.active_ids
-        self.tracks.append((ids, upd.ages, fc.state[ids, :2]))
-        self.peaks.append((upd.peak_ids, upd.peak_ages))
-
-    def raw(self) -> RawRecord:
-        """The record as stacked arrays."""
-        u = len(self.cpi)
-        period = np.repeat(np.arange(u, dtype=np.intp), [len(t[0]) for t in self.tracks])
-        peak_period = np.repeat(np.arange(u, dtype=np.intp), [len(p[0]) for p in self.peaks])
-
-        def cat(parts: list[np.ndarray], shape: tuple[int, ...], dtype: Any) -> np.ndarray:
-            return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
-
-        return RawRecord(
-            cpi=np.asarray(self.cpi, dtype=np.intp),
-            selected=np.asarray(self.selected, dtype=np.intp).reshape(u, self.n_selected),
-            available=np.asarray(self.available, dtype=bool).reshape(u, self.n_nodes),
-            counts=np.asarray(self.counts, dtype=np.intp).reshape(u, 4),
-            track_period=period,
-            track_id=cat([t[0] for t in self.tracks], (0,), np.intp),
-            track_age=cat([t[1] for t in self.tracks], (0,), np.float64),
-            track_pos=cat([t[2] for t in self.tracks], (0, 2), np.float64),
-            peak_period=peak_period,
-            peak_id=cat([p[0] for p in self.peaks], (0,), np.intp),
-            peak_age=cat([p[1] for p in self.peaks], (0,), np.float64),
-        )
+def raw_record(cpi: IntArray, rec: Any) -> RawRecord:
+    """The :class:`RawRecord` of a fusion center's record (``crnsim.fusion_center.Record``)."""
+    n_t, n_p = int(rec.used[0]), int(rec.used[1])
+    return RawRecord(
+        cpi=cpi,
+        selected=rec.selected,
+        available=rec.available,
+        counts=rec.counts,
+        track_period=rec.track_period[:n_t],
+        track_id=rec.track_id[:n_t],
+        track_age=rec.track_age[:n_t],
+        track_pos=rec.track_pos[:n_t],
+        peak_period=rec.peak_period[:n_p],
+        peak_id=rec.peak_id[:n_p],
+        peak_age=rec.peak_age[:n_p],
+    )
 
 
 def build_tables(

@@ -1,26 +1,32 @@
 """The radar nodes: one constant-velocity Kalman filter per (node, target) track, stacked.
 
 Nothing a node does depends on the fusion center except its flag, which the FC lowers when it
-selects the node (that part lives in :mod:`crnsim.fusion_center`). So the node stage of a
-whole run is computed once, before the FC runs, and the same history can serve every policy
-and every capacity (common random numbers).
+selects the node (that part lives in :mod:`crnsim.fusion_center`). So the node stage of a run
+does not depend on the policy or the capacity, and one pass of it can serve every policy and
+capacity of a seed (common random numbers).
 
-Because assignment is perfect and a node sees a target for its whole life, every track's
-life is known in advance: it starts at the target's first live CPI, is measured in every CPI
-the target is live, then coasts until the timeout τ retires it. All measurements are drawn at
-once, in time-major order; the loop over CPIs is only the filter arithmetic on stacked rows.
+Because assignment is perfect and a node sees a target for its whole life, every track's life
+is known in advance: it starts at the target's first live CPI, is measured in every CPI the
+target is live, then coasts until the timeout τ retires it (:class:`NodeTracks`). The filters
+then run in *blocks* of consecutive CPIs (:class:`NodeStage`): a block's measurements are
+drawn at once, in time-major order (CPI, then track), and one compiled kernel runs the block's
+filter arithmetic over the tracks held at that time. Memory is bounded by one block, however
+long the run, and the results do not depend on the block size (the noise stream is drawn in
+the same order either way; a test checks this).
 """
 
 from __future__ import annotations
 
+from collections import namedtuple
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from crnsim import _kernels, kalman
-from crnsim.errors import ConfigError
+from crnsim import kalman
+from crnsim.engine.jit import njit
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory
 
@@ -28,12 +34,17 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
 
+#: Measurement rows a block aims at (about 4 MiB of noise and indices per 2¹⁶ rows).
+BLOCK_ROWS = 1 << 17
+
+#: "No event yet" in the per-node event times.
+NEVER = -(10**12)
+
 
 @dataclass(frozen=True, eq=False)
-class NodeHistory:
-    """What the nodes did in one run: events per CPI, and their tracks at each update period.
-
-    Tracks are numbered ``0 … P − 1`` in order of initiation (then target, then node).
+class NodeTracks:
+    """Every node track of a run, numbered ``0 … P − 1`` in order of initiation (then target,
+    then node).
 
     Attributes
     ----------
@@ -44,22 +55,6 @@ class NodeHistory:
     started, last_measured, retired : (P,) int
         CPI of initiation, of the last measurement, and of retirement by the timeout τ
         (``n_cpi`` if still held at the end). A track is held in CPIs ``started … retired − 1``.
-    interesting : (n_cpi, M) bool
-        Whether node k's CPI n was interesting: an innovation ≥ d_I, or a track initiated or
-        retired.
-    update_cpis : (U,) int
-        CPIs after which an update period happens.
-    snapshot_offsets : (U + 1,) int
-        Rows ``snapshot_offsets[i] … snapshot_offsets[i + 1] − 1`` of the ``snap_*`` arrays
-        are the tracks held at the end of CPI ``update_cpis[i]``.
-    snap_track : (S,) int
-        Track number of each snapshot row, ascending within an update period.
-    snap_pos, snap_vel : (S, 2) float
-        Filtered position and velocity.
-    snap_cov : (S, 3) float
-        Factored covariance (p_pp, p_pv, p_vv); the full one is ``B ⊗ I₂`` (see kalman.py).
-    trace : dict of DataFrame or None
-        Per-CPI ``measurements`` and ``node_tracks``, when asked for.
     """
 
     node: IntArray
@@ -68,18 +63,10 @@ class NodeHistory:
     started: IntArray
     last_measured: IntArray
     retired: IntArray
-    interesting: BoolArray
-    update_cpis: IntArray
-    snapshot_offsets: IntArray
-    snap_track: IntArray
-    snap_pos: FloatArray
-    snap_vel: FloatArray
-    snap_cov: FloatArray
-    trace: dict[str, pd.DataFrame] | None = None
 
-    def snapshot(self, i: int) -> slice:
-        """Rows of the snapshot of update period ``i`` (0-based)."""
-        return slice(int(self.snapshot_offsets[i]), int(self.snapshot_offsets[i + 1]))
+    @property
+    def size(self) -> int:
+        return int(self.node.shape[0])
 
 
 def _timeouts(sc: Scenario, last_measured: IntArray, is_update: BoolArray) -> IntArray:
@@ -98,6 +85,419 @@ def _timeouts(sc: Scenario, last_measured: IntArray, is_update: BoolArray) -> In
     return np.minimum(retired, n_cpi).astype(np.intp)
 
 
+def node_tracks(scenario: Scenario, truth: TargetHistory, is_update: BoolArray) -> NodeTracks:
+    """The life of every node track of a run (no filtering yet)."""
+    seen = truth.visible & (truth.n_rows > 0)[:, None]
+    tgt, node = np.nonzero(seen)
+    order = np.lexsort((node, tgt, truth.first[tgt]))
+    tgt, node = tgt[order].astype(np.intp), node[order].astype(np.intp)
+    last_measured = truth.last[tgt].astype(np.intp)
+    return NodeTracks(
+        node=node,
+        target=tgt,
+        variance=truth.variance[tgt, node],
+        started=truth.first[tgt].astype(np.intp),
+        last_measured=last_measured,
+        retired=_timeouts(scenario, last_measured, is_update),
+    )
+
+
+# The compiled kernel's arguments, grouped by what travels together.
+_Tracks = namedtuple("_Tracks", "node variance started retired")
+_Filters = namedtuple("_Filters", "state cov held counters last_event innov_now")
+_Measurements = namedtuple("_Measurements", "track_of row noise sd start")
+_Outputs = namedtuple(
+    "_Outputs",
+    "snap_offsets snap_track snap_state snap_cov last_event interesting "
+    "trace_cpi trace_track trace_state trace_innov z",
+)
+
+
+@njit
+def _node_block(
+    tr: _Tracks,
+    st: _Filters,
+    ms: _Measurements,
+    out: _Outputs,
+    positions: FloatArray,
+    is_update: BoolArray,
+    n0: int,
+    n1: int,
+    params: FloatArray,
+    trace: bool,
+) -> None:  # pragma: no cover - compiled
+    """Run the node filters over CPIs ``n0 … n1 − 1``, in place.
+
+    ``params`` is (dt, q_pp, q_pv, q_vv, d_I, v_max², n_cpi). In each CPI: drop the tracks the
+    timeout retires; predict the held ones; update those measured (z = truth + noise·√σ);
+    start the new ones at their first measurement, at rest; mark the interesting CPIs (an
+    initiation, a retirement, an innovation ≥ d_I); after an update CPI, copy the held
+    tracks into the snapshot and each node's last interesting CPI into ``out.last_event``.
+    """
+    dt, qpp, qpv, qvv, threshold, vmax2 = (
+        params[0],
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+    )
+    n_cpi = int(params[6])
+    held = st.held
+    n_held = st.counters[0]
+    p = 0
+    snap = 0
+    trace_row = 0
+    for n in range(n0, n1):
+        # Retirement by the timeout: a track is held in CPIs started … retired − 1.
+        kept = 0
+        for h in range(n_held):
+            t = held[h]
+            if tr.retired[t] <= n:
+                if tr.retired[t] == n and n < n_cpi:
+                    k = tr.node[t]
+                    st.last_event[k] = n
+                    out.interesting[n - n0, k] = True
+            else:
+                held[kept] = t
+                kept += 1
+        n_held = kept
+        for h in range(n_held):
+            kalman.predict_row(st.state, st.cov, held[h], dt, qpp, qpv, qvv)
+        for r in range(ms.start[n - n0], ms.start[n - n0 + 1]):
+            t = ms.track_of[r]
+            row = ms.row[r]
+            zx = positions[row, 0] + ms.noise[r, 0] * ms.sd[r]
+            zy = positions[row, 1] + ms.noise[r, 1] * ms.sd[r]
+            if trace:
+                out.z[r, 0] = zx
+                out.z[r, 1] = zy
+            k = tr.node[t]
+            if tr.started[t] == n:  # initiations come last in a CPI: the highest numbers
+                st.state[t, 0] = zx
+                st.state[t, 1] = zy
+                st.state[t, 2] = 0.0
+                st.state[t, 3] = 0.0
+                st.cov[t, 0] = tr.variance[t]
+                st.cov[t, 1] = 0.0
+                st.cov[t, 2] = vmax2
+                held[n_held] = t
+                n_held += 1
+                st.last_event[k] = n
+                out.interesting[n - n0, k] = True
+            else:
+                innovation = kalman.update_row(st.state, st.cov, t, zx, zy, tr.variance[t])
+                st.innov_now[t] = innovation
+                if innovation >= threshold:
+                    st.last_event[k] = n
+                    out.interesting[n - n0, k] = True
+        if trace:
+            for h in range(n_held):
+                t = held[h]
+                out.trace_cpi[trace_row] = n
+                out.trace_track[trace_row] = t
+                for c in range(4):
+                    out.trace_state[trace_row, c] = st.state[t, c]
+                out.trace_innov[trace_row] = st.innov_now[t]
+                st.innov_now[t] = np.nan
+                trace_row += 1
+        if is_update[n]:
+            out.snap_offsets[p] = snap
+            for h in range(n_held):
+                t = held[h]
+                out.snap_track[snap] = t
+                for c in range(4):
+                    out.snap_state[snap, c] = st.state[t, c]
+                for c in range(3):
+                    out.snap_cov[snap, c] = st.cov[t, c]
+                snap += 1
+            for k in range(st.last_event.shape[0]):
+                out.last_event[p, k] = st.last_event[k]
+            p += 1
+    out.snap_offsets[p] = snap
+    st.counters[0] = n_held
+
+
+@dataclass(frozen=True, eq=False)
+class NodeBlock:
+    """What the nodes did in CPIs ``first_cpi … end_cpi − 1``.
+
+    Attributes
+    ----------
+    first_period : int
+        0-based index of the block's first update period in the run.
+    update_cpis : (U,) int
+        CPIs of the block after which an update period happens.
+    last_event : (U, M) int
+        Per update period, each node's last interesting CPI at or before it (NEVER if none).
+    snapshot_offsets : (U + 1,) int
+        Rows ``snapshot_offsets[i] … snapshot_offsets[i + 1] − 1`` of ``snap_*`` are the
+        tracks held at the end of CPI ``update_cpis[i]``, ascending.
+    snap_track : (S,) int
+        Track number of each snapshot row.
+    snap_state : (S, 4) float
+        Filtered state [x, y, vx, vy].
+    snap_cov : (S, 3) float
+        Factored covariance (p_pp, p_pv, p_vv); the full one is ``B ⊗ I₂`` (kalman.py).
+    interesting : (end_cpi − first_cpi, M) bool
+        Whether node k's CPI was interesting.
+    """
+
+    first_cpi: int
+    end_cpi: int
+    first_period: int
+    update_cpis: IntArray
+    last_event: IntArray
+    snapshot_offsets: IntArray
+    snap_track: IntArray
+    snap_state: FloatArray
+    snap_cov: FloatArray
+    interesting: BoolArray
+    trace: dict[str, pd.DataFrame] | None = None
+
+
+class NodeStage:
+    """The node filters of one run, computed block by block.
+
+    Parameters
+    ----------
+    scenario, truth
+        The configuration and the ground truth.
+    is_update : (n_cpi,) bool
+        Whether an update period follows each CPI.
+    rng
+        The measurement-noise stream.
+    block_cpis
+        CPIs per block; default: about :data:`BLOCK_ROWS` measurements per block.
+    trace
+        Also keep per-CPI tables of measurements and node tracks, per block.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        truth: TargetHistory,
+        is_update: BoolArray,
+        rng: np.random.Generator,
+        *,
+        block_cpis: int | None = None,
+        trace: bool = False,
+    ) -> None:
+        sc = scenario
+        self.scenario, self.truth, self.rng, self.trace = sc, truth, rng, trace
+        self.is_update = np.ascontiguousarray(is_update, dtype=np.bool_)
+        self.tracks = tr = node_tracks(sc, truth, self.is_update)
+        if block_cpis is None:
+            per_cpi = max(sc.mean_targets * sc.n_nodes * sc.observe_prob, 1.0)
+            block_cpis = int(np.clip(BLOCK_ROWS / per_cpi, 8, 4096))
+        self.block_cpis = max(int(block_cpis), 1)
+        self.update_cpis = np.flatnonzero(self.is_update).astype(np.intp)
+        self._tracks = _Tracks(tr.node, tr.variance, tr.started, tr.retired)
+        p = tr.size
+        self._filters = _Filters(
+            np.zeros((p, 4)),
+            np.zeros((p, 3)),
+            np.zeros(p, dtype=np.intp),
+            np.zeros(1, dtype=np.intp),
+            np.full(sc.n_nodes, NEVER, dtype=np.intp),
+            np.full(p, np.nan),
+        )
+        self._params = np.array(
+            [
+                sc.dt,
+                *kalman.noise_terms(sc.dt, sc.process_noise),
+                sc.flag_threshold,
+                sc.speed_max**2,
+                sc.n_cpi,
+            ],
+            dtype=np.float64,
+        )
+        self._retired_sorted = np.sort(tr.retired)
+        self._begun = 0  # tracks started before the next block
+        self._pending = np.zeros(0, dtype=np.intp)  # started tracks still to be measured
+
+    def __iter__(self) -> Iterator[NodeBlock]:
+        n_cpi = self.scenario.n_cpi
+        for n0 in range(0, n_cpi, self.block_cpis):
+            yield self._block(n0, min(n0 + self.block_cpis, n_cpi))
+
+    def _block(self, n0: int, n1: int) -> NodeBlock:
+        tr, sc, truth = self.tracks, self.scenario, self.truth
+        m = sc.n_nodes
+        # The tracks measured in this block: started before n1, last measured at n0 or later.
+        begun = int(np.searchsorted(tr.started, n1, side="left"))
+        cand = np.concatenate((self._pending, np.arange(self._begun, begun, dtype=np.intp)))
+        cand = cand[tr.last_measured[cand] >= n0]
+        self._begun = begun
+        self._pending = cand[tr.last_measured[cand] >= n1]
+        lo = np.maximum(tr.started[cand], n0)
+        hi = np.minimum(tr.last_measured[cand], n1 - 1)
+        n_meas = hi - lo + 1
+        track_of = np.repeat(cand, n_meas)
+        offset = np.cumsum(n_meas) - n_meas
+        cpi_of = np.arange(track_of.size, dtype=np.intp) - np.repeat(offset, n_meas)
+        cpi_of += np.repeat(lo, n_meas)
+        # Time-major, tracks ascending within a CPI (stable; 16-bit keys: a radix sort).
+        order = np.argsort((cpi_of - n0).astype(np.uint16), kind="stable")
+        track_of, cpi_of = track_of[order], cpi_of[order]
+        tgt = tr.target[track_of]
+        row = truth.rows_start[tgt] + (cpi_of - truth.first[tgt])
+        noise = self.rng.standard_normal((track_of.size, 2))
+        sd = np.sqrt(tr.variance[track_of])
+        start = np.searchsorted(cpi_of, np.arange(n0, n1 + 1), side="left").astype(np.intp)
+        ms = _Measurements(track_of, row.astype(np.intp), noise, sd, start)
+
+        # Snapshot sizes: tracks held at the end of each update CPI u, started ≤ u < retired.
+        first_period = int(np.searchsorted(self.update_cpis, n0))
+        ucpis = self.update_cpis[first_period : np.searchsorted(self.update_cpis, n1)]
+        n_held = np.searchsorted(tr.started, ucpis, side="right") - np.searchsorted(
+            self._retired_sorted, ucpis, side="right"
+        )
+        n_snap = int(n_held.sum())
+        n_trace = 0
+        if self.trace:
+            cpis = np.arange(n0, n1)
+            n_trace = int(
+                (
+                    np.searchsorted(tr.started, cpis, side="right")
+                    - np.searchsorted(self._retired_sorted, cpis, side="right")
+                ).sum()
+            )
+        out = _Outputs(
+            np.zeros(ucpis.size + 1, dtype=np.intp),
+            np.zeros(n_snap, dtype=np.intp),
+            np.zeros((n_snap, 4)),
+            np.zeros((n_snap, 3)),
+            np.zeros((ucpis.size, m), dtype=np.intp),
+            np.zeros((n1 - n0, m), dtype=np.bool_),
+            np.zeros(n_trace, dtype=np.intp),
+            np.zeros(n_trace, dtype=np.intp),
+            np.zeros((n_trace, 4)),
+            np.zeros(n_trace),
+            np.zeros((track_of.size if self.trace else 0, 2)),
+        )
+        _node_block(
+            self._tracks,
+            self._filters,
+            ms,
+            out,
+            truth.position,
+            self.is_update,
+            n0,
+            n1,
+            self._params,
+            self.trace,
+        )
+        trace = None
+        if self.trace:
+            trace = {
+                "measurements": pd.DataFrame(
+                    {
+                        "cpi": cpi_of,
+                        "node": tr.node[track_of],
+                        "target_id": tgt,
+                        "zx": out.z[:, 0],
+                        "zy": out.z[:, 1],
+                        "variance": tr.variance[track_of],
+                    }
+                ),
+                "node_tracks": pd.DataFrame(
+                    {
+                        "cpi": out.trace_cpi,
+                        "node": tr.node[out.trace_track],
+                        "target_id": tr.target[out.trace_track],
+                        "x": out.trace_state[:, 0],
+                        "y": out.trace_state[:, 1],
+                        "vx": out.trace_state[:, 2],
+                        "vy": out.trace_state[:, 3],
+                        "innovation": out.trace_innov,
+                    }
+                ),
+            }
+        return NodeBlock(
+            first_cpi=n0,
+            end_cpi=n1,
+            first_period=first_period,
+            update_cpis=ucpis,
+            last_event=out.last_event,
+            snapshot_offsets=out.snap_offsets,
+            snap_track=out.snap_track,
+            snap_state=out.snap_state,
+            snap_cov=out.snap_cov,
+            interesting=out.interesting,
+            trace=trace,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class NodeHistory:
+    """A whole run of the node stage, its blocks joined (for tests, traces and benchmarks).
+
+    The engine itself never holds this: it consumes the blocks as they come. Fields as in
+    :class:`NodeTracks` and :class:`NodeBlock`, over the whole run; ``snap_pos`` and
+    ``snap_vel`` are the two halves of the snapshot states.
+    """
+
+    node: IntArray
+    target: IntArray
+    variance: FloatArray
+    started: IntArray
+    last_measured: IntArray
+    retired: IntArray
+    interesting: BoolArray
+    update_cpis: IntArray
+    last_event: IntArray
+    snapshot_offsets: IntArray
+    snap_track: IntArray
+    snap_pos: FloatArray
+    snap_vel: FloatArray
+    snap_cov: FloatArray
+    trace: dict[str, pd.DataFrame] | None = None
+
+    def snapshot(self, i: int) -> slice:
+        """Rows of the snapshot of update period ``i`` (0-based)."""
+        return slice(int(self.snapshot_offsets[i]), int(self.snapshot_offsets[i + 1]))
+
+
+def join_blocks(tracks: NodeTracks, blocks: list[NodeBlock], n_nodes: int) -> NodeHistory:
+    """One :class:`NodeHistory` from the blocks of a run, in order."""
+    offsets = [np.zeros(1, dtype=np.intp)]
+    base = 0
+    for b in blocks:
+        offsets.append(b.snapshot_offsets[1:] + base)
+        base += b.snap_track.size
+    state = np.concatenate([b.snap_state for b in blocks]) if blocks else np.zeros((0, 4))
+    trace = None
+    if blocks and blocks[0].trace is not None:
+        trace = {
+            name: pd.concat(
+                [b.trace[name] for b in blocks if b.trace], ignore_index=True
+            ).sort_values(["cpi", "node", "target_id"], kind="stable", ignore_index=True)
+            for name in ("measurements", "node_tracks")
+        }
+
+    def cat(parts: list[np.ndarray], shape: tuple[int, ...], dtype: type) -> np.ndarray:
+        return np.concatenate(parts) if parts else np.zeros(shape, dtype=dtype)
+
+    return NodeHistory(
+        node=tracks.node,
+        target=tracks.target,
+        variance=tracks.variance,
+        started=tracks.started,
+        last_measured=tracks.last_measured,
+        retired=tracks.retired,
+        interesting=cat([b.interesting for b in blocks], (0, n_nodes), np.bool_),
+        update_cpis=cat([b.update_cpis for b in blocks], (0,), np.intp),
+        last_event=cat([b.last_event for b in blocks], (0, n_nodes), np.intp),
+        snapshot_offsets=np.concatenate(offsets),
+        snap_track=cat([b.snap_track for b in blocks], (0,), np.intp),
+        snap_pos=state[:, :2],
+        snap_vel=state[:, 2:],
+        snap_cov=cat([b.snap_cov for b in blocks], (0, 3), np.float64),
+        trace=trace,
+    )
+
+
 def simulate_nodes(
     scenario: Scenario,
     truth: TargetHistory,
@@ -105,248 +505,8 @@ def simulate_nodes(
     rng: np.random.Generator,
     *,
     trace: bool = False,
-    engine: str = "auto",
+    block_cpis: int | None = None,
 ) -> NodeHistory:
-    """Run every node for the whole run.
-
-    Parameters
-    ----------
-    scenario
-        The configuration.
-    truth
-        The ground truth.
-    is_update : (n_cpi,) bool
-        Whether an update period follows each CPI.
-    rng
-        The measurement-noise stream.
-    trace
-        Also keep per-CPI tables of measurements and node tracks.
-    engine
-        ``"numpy"`` (the reference), ``"numba"`` (the compiled kernel, extra
-        ``crnsim[fast]``) or ``"auto"`` (numba if installed). Both give bit-identical
-        results; a trace always uses the numpy path.
-    """
-    sc = scenario
-    n_cpi, m, dt = sc.n_cpi, sc.n_nodes, sc.dt
-
-    # --- the tracks, in order of initiation ------------------------------------------------
-    seen = truth.visible & (truth.n_rows > 0)[:, None]
-    tgt, node = np.nonzero(seen)
-    order = np.lexsort((node, tgt, truth.first[tgt]))
-    tgt, node = tgt[order].astype(np.intp), node[order].astype(np.intp)
-    n_tracks = tgt.size
-    started = truth.first[tgt]
-    last_measured = truth.last[tgt]
-    retired = _timeouts(sc, last_measured, is_update)
-    variance = truth.variance[tgt, node]
-
-    # --- every measurement, time-major: CPI, then track -------------------------------------
-    n_meas = last_measured - started + 1
-    track_of = np.repeat(np.arange(n_tracks, dtype=np.intp), n_meas)
-    offset = (np.cumsum(n_meas) - n_meas).astype(np.intp)
-    cpi_of = np.arange(track_of.size, dtype=np.intp) - np.repeat(offset, n_meas)
-    cpi_of += started[track_of]
-    # Stable, so tracks stay ascending within a CPI; 16-bit keys get numpy's radix sort.
-    keys = cpi_of.astype(np.uint16) if n_cpi <= np.iinfo(np.uint16).max else cpi_of
-    tm = np.argsort(keys, kind="stable")
-    track_of, cpi_of = track_of[tm], cpi_of[tm]
-    rows = truth.rows_start[tgt[track_of]] + (cpi_of - started[track_of])
-    var_of = variance[track_of]
-    # z = truth + noise·√σ; the compiled kernel forms each z itself, in this same order.
-    noise = rng.standard_normal((track_of.size, 2))
-    sd_of = np.sqrt(var_of)
-    meas_start = np.searchsorted(cpi_of, np.arange(n_cpi + 1), side="left")
-
-    # --- initial state of every track: its first measurement, at rest -----------------------
-    is_init = cpi_of == started[track_of]
-    state = np.zeros((n_tracks, 4))
-    state[track_of[is_init], :2] = (
-        truth.position[rows[is_init]] + noise[is_init] * sd_of[is_init, None]
-    )
-    cov = np.column_stack((variance, np.zeros(n_tracks), np.full(n_tracks, sc.speed_max**2)))
-    innovation = np.full(track_of.size, np.nan)
-
-    # Tracks begun before CPI n are rows [0, begun[n]); within CPI n's measurements the
-    # initiations come last (they are the highest-numbered tracks), so the updates are
-    # rows ``meas_start[n] … update_end[n] − 1``.
-    first_of = np.searchsorted(started, np.arange(n_cpi + 1), side="left")
-    begun = first_of[:-1].astype(np.intp)
-    update_end = (meas_start[1:] - np.diff(first_of)).astype(np.intp)
-
-    # --- which tracks each update period's snapshot holds: started ≤ u < retired ------------
-    update_cpis = np.flatnonzero(is_update).astype(np.intp)
-    lo = np.searchsorted(update_cpis, started, side="left")
-    hi = np.searchsorted(update_cpis, retired, side="left")
-    n_snap = np.maximum(hi - lo, 0)
-    snap_track = np.repeat(np.arange(n_tracks, dtype=np.intp), n_snap)
-    snap_period = np.arange(snap_track.size) - np.repeat(np.cumsum(n_snap) - n_snap, n_snap)
-    snap_period += np.repeat(lo, n_snap)
-    order_keys = snap_period.astype(np.uint16) if update_cpis.size < 2**16 else snap_period
-    by_period = np.argsort(order_keys, kind="stable")  # tracks stay ascending within one
-    snap_track, snap_period = snap_track[by_period], snap_period[by_period]
-    snap_offsets = np.searchsorted(snap_period, np.arange(update_cpis.size + 1)).astype(np.intp)
-    snap_state = np.empty((snap_track.size, 4))
-    snap_cov = np.empty((snap_track.size, 3))
-
-    loop_args = (
-        state, cov, track_of, truth.position, rows, noise, sd_of, var_of, meas_start,
-        update_end, begun, is_update,
-        snap_offsets, snap_track, retired, dt, *kalman.noise_terms(dt, sc.process_noise),
-        innovation, snap_state, snap_cov,
-    )  # fmt: skip
-    traced: list[pd.DataFrame] = []
-    if use_kernel(engine) and not trace:
-        _kernels.filter_loop(*loop_args)
-        z: FloatArray | None = None
-    else:
-        z = _filter_loop_numpy(*loop_args, trace=traced if trace else None, node=node, tgt=tgt)
-
-    # --- interesting CPIs: an initiation, a retirement, or a large innovation ---------------
-    interesting = np.zeros((n_cpi, m), dtype=bool)
-    interesting[started, node] = True
-    gone = retired < n_cpi
-    interesting[retired[gone], node[gone]] = True
-    big = innovation >= sc.flag_threshold  # NaN (initiations) compares False
-    interesting[cpi_of[big], node[track_of[big]]] = True
-
-    history_trace = None
-    if trace:
-        assert z is not None  # a trace always runs the numpy path, which returns z
-        history_trace = {
-            "measurements": pd.DataFrame(
-                {
-                    "cpi": cpi_of,
-                    "node": node[track_of],
-                    "target_id": tgt[track_of],
-                    "zx": z[:, 0],
-                    "zy": z[:, 1],
-                    "variance": var_of,
-                }
-            ).sort_values(["cpi", "node", "target_id"], kind="stable", ignore_index=True),
-            "node_tracks": pd.concat(traced, ignore_index=True).sort_values(
-                ["cpi", "node", "target_id"], kind="stable", ignore_index=True
-            ),
-        }
-    return NodeHistory(
-        node=node,
-        target=tgt,
-        variance=variance,
-        started=started,
-        last_measured=last_measured,
-        retired=retired,
-        interesting=interesting,
-        update_cpis=update_cpis,
-        snapshot_offsets=snap_offsets,
-        snap_track=snap_track,
-        snap_pos=snap_state[:, :2],
-        snap_vel=snap_state[:, 2:],
-        snap_cov=snap_cov,
-        trace=history_trace,
-    )
-
-
-ENGINES = ("auto", "numpy", "numba")
-
-
-def use_kernel(engine: str) -> bool:
-    """Whether ``engine`` selects the compiled kernel; raise ConfigError if unavailable."""
-    if engine not in ENGINES:
-        raise ConfigError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
-    if engine == "numba" and not _kernels.AVAILABLE:
-        raise ConfigError("engine 'numba' needs the extra: pip install 'crnsim[fast]'")
-    return engine == "numba" or (engine == "auto" and _kernels.AVAILABLE)
-
-
-def _filter_loop_numpy(
-    state: FloatArray,
-    cov: FloatArray,
-    track_of: IntArray,
-    positions: FloatArray,
-    rows: IntArray,
-    noise: FloatArray,
-    sd_of: FloatArray,
-    var_of: FloatArray,
-    meas_start: IntArray,
-    update_end: IntArray,
-    begun: IntArray,
-    is_update: BoolArray,
-    snap_offsets: IntArray,
-    snap_track: IntArray,
-    retired: IntArray,
-    dt: float,
-    qpp: float,
-    qpv: float,
-    qvv: float,
-    innovation: FloatArray,
-    snap_state: FloatArray,
-    snap_cov: FloatArray,
-    *,
-    trace: list[pd.DataFrame] | None,
-    node: IntArray,
-    tgt: IntArray,
-) -> FloatArray:
-    """The node filters of a whole run, CPI by CPI, on stacked rows (the reference path).
-
-    Tracks ``[0, begun[n])`` are predicted in CPI n; measurement rows
-    ``meas_start[n] … update_end[n] − 1`` update their tracks; after an update CPI the
-    snapshot rows of that period copy the held tracks' states. Writes ``innovation``,
-    ``snap_state`` and ``snap_cov`` in place; returns the measurements z (R, 2), truth
-    ``positions[rows]`` plus ``noise`` scaled by ``sd_of`` = √σ.
-    """
-    z = positions[rows] + noise * sd_of[:, None]
-    lo_list, hi_list, begun_list = meas_start[:-1].tolist(), update_end.tolist(), begun.tolist()
-    n_cpi = len(begun_list)
-    i = 0
-    for n in range(n_cpi):
-        h = begun_list[n]
-        if h:
-            kalman.predict_terms(state[:h], cov[:h], dt, qpp, qpv, qvv)
-        lo, hi = lo_list[n], hi_list[n]
-        if hi > lo:
-            idx = track_of[lo:hi]
-            x, p = state[idx], cov[idx]
-            innovation[lo:hi] = kalman.update_stacked(x, p, z[lo:hi], var_of[lo:hi])
-            state[idx], cov[idx] = x, p
-        if is_update[n]:
-            period = slice(int(snap_offsets[i]), int(snap_offsets[i + 1]))
-            snap_state[period] = state[snap_track[period]]
-            snap_cov[period] = cov[snap_track[period]]
-            i += 1
-        if trace is not None:
-            held = np.flatnonzero(retired[: begun_list[n + 1] if n + 1 < n_cpi else None] > n)
-            trace.append(
-                _trace_rows(
-                    n, held, node, tgt, state, innovation, track_of, lo, int(meas_start[n + 1])
-                )
-            )
-    return z
-
-
-def _trace_rows(
-    n: int,
-    held: IntArray,
-    node: IntArray,
-    tgt: IntArray,
-    state: FloatArray,
-    innovation: FloatArray,
-    track_of: IntArray,
-    lo: int,
-    hi: int,
-) -> pd.DataFrame:
-    """The node tracks held after CPI n, with this CPI's innovation (NaN if none)."""
-    innov = np.full(held.size, np.nan)
-    measured = track_of[lo:hi]
-    pos = np.searchsorted(held, measured)
-    innov[pos] = innovation[lo:hi]
-    return pd.DataFrame(
-        {
-            "cpi": n,
-            "node": node[held],
-            "target_id": tgt[held],
-            "x": state[held, 0],
-            "y": state[held, 1],
-            "vx": state[held, 2],
-            "vy": state[held, 3],
-            "innovation": innov,
-        }
-    )
+    """Run every node for the whole run and join the blocks (see :class:`NodeStage`)."""
+    stage = NodeStage(scenario, truth, is_update, rng, block_cpis=block_cpis, trace=trace)
+    return join_blocks(stage.tracks, list(stage), scenario.n_nodes)

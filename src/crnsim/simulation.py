@@ -15,13 +15,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from crnsim import _kernels, kalman
-from crnsim.fusion_center import FusionCenter
-from crnsim.metrics import RawRecord, Recorder, build_tables, error_ecdf, summarize
-from crnsim.nodes import NodeHistory, simulate_nodes, use_kernel
-from crnsim.policies import AGES, UCB, AoI, Full, Policy, Random, RoundRobin, make_policy
-from crnsim.policies.base import make_view, validate_selection
-from crnsim.policies.ucb import REWARDS
+from crnsim.engine.loop import FCRun
+from crnsim.errors import ConfigError
+from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
+from crnsim.nodes import NodeBlock, NodeHistory, NodeStage, NodeTracks, simulate_nodes
+from crnsim.policies import Full, Policy, make_policy
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -110,22 +108,29 @@ def simulate(
     scenario
         The configuration; defaults to ``Scenario()`` (the paper's Table I).
     policy
-        A policy name (``"aoi"``, ``"ucb"``, ``"random"``, ``"round-robin"``, ``"full"``) or
-        an object with ``select(view, rng)``. ``reset()`` is called on it first, if present.
+        A policy spec (``"aoi"``, ``"ucb:c=2"``, ``"mymodule:MyPolicy"``, ...) or an object
+        with ``select(view, rng)``. ``reset()`` is called on it first, if present.
     seed
         Fixes the run bit for bit.
     trace
         Also keep per-CPI tables of truth, measurements, node tracks and flags.
     engine
-        Node-filter engine: ``"auto"`` (numba if installed), ``"numpy"`` or ``"numba"``.
-        All give bit-identical results.
+        Kept for compatibility: ``"auto"``, ``"numba"`` or ``"numpy"`` all run the one
+        compiled engine (crnsim has a single implementation of each step).
     """
-    sc, pol = prepare(scenario if scenario is not None else Scenario(), policy)
-    rng = streams(seed)
-    truth, history = simulate_network(sc, rng, trace=trace, engine=engine)
-    return run_fusion_center(
-        sc, truth, history, pol, rng["policy"], seed=seed, trace=trace, engine=engine
-    )
+    check_engine(engine)
+    sc = scenario if scenario is not None else Scenario()
+    return simulate_group([sc], [policy], seed, trace=trace)[0]
+
+
+#: Accepted values of ``engine`` (all run the same engine; kept so old calls still work).
+ENGINES = ("auto", "numpy", "numba")
+
+
+def check_engine(engine: str) -> None:
+    """Raise ConfigError for an unknown ``engine`` name."""
+    if engine not in ENGINES:
+        raise ConfigError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
 
 
 def prepare(scenario: Scenario, policy: str | Policy) -> tuple[Scenario, Any]:
@@ -152,21 +157,94 @@ FC_FIELDS = frozenset(
 )
 
 
+def network_key(scenario: Scenario) -> tuple[Any, ...]:
+    """What determines a scenario's network: every field but :data:`FC_FIELDS`."""
+    return tuple(
+        sorted((k, repr(v)) for k, v in scenario.model_dump().items() if k not in FC_FIELDS)
+    )
+
+
+def simulate_group(
+    scenarios: list[Scenario],
+    policies: list[Any],
+    seed: int,
+    *,
+    trace: bool = False,
+    block_cpis: int | None = None,
+) -> list[RunResult]:
+    """Runs of one seed that share one network: member i is ``(scenarios[i], policies[i])``.
+
+    The scenarios may differ only in :data:`FC_FIELDS`. The network (truth, update times,
+    node filters) is computed once, block by block, and every member's fusion center
+    consumes each block as it comes: each result equals ``simulate(scenarios[i],
+    policies[i], seed)``, at the cost of one node stage for the whole group.
+    """
+    if len(scenarios) != len(policies) or not scenarios:
+        raise ValueError("simulate_group needs one policy per scenario, and at least one")
+    prepared = [prepare(sc, pol) for sc, pol in zip(scenarios, policies, strict=True)]
+    key = network_key(prepared[0][0])
+    if any(network_key(sc) != key for sc, _ in prepared[1:]):
+        raise ValueError("simulate_group: the scenarios differ in more than FC_FIELDS")
+    sc0 = prepared[0][0]
+    rng = streams(seed)
+    truth = simulate_targets(sc0, rng["scene"])
+    is_update = rng["schedule"].random(sc0.n_cpi) < sc0.update_prob
+    stage = NodeStage(sc0, truth, is_update, rng["noise"], block_cpis=block_cpis, trace=trace)
+    n_periods = int(stage.update_cpis.size)
+    runs = []
+    for sc, pol in prepared:
+        if hasattr(pol, "reset"):
+            pol.reset()
+        policy_rng = streams(seed)["policy"]  # each member its own copy of the policy stream
+        runs.append(FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods))
+    blocks: list[NodeBlock] = []
+    for block in stage:
+        for run in runs:
+            run.advance(block)
+        if trace:
+            blocks.append(block)
+    history = None
+    if trace:
+        history = _joined(stage.tracks, blocks, sc0.n_nodes)
+    return [
+        _result(
+            run.scenario,
+            truth,
+            stage.update_cpis,
+            run.policy,
+            raw_record(stage.update_cpis, run.finish()),
+            seed,
+            history,
+        )
+        for run in runs
+    ]
+
+
+def _joined(tracks: NodeTracks, blocks: list[NodeBlock], n_nodes: int) -> NodeHistory:
+    from crnsim.nodes import join_blocks
+
+    return join_blocks(tracks, blocks, n_nodes)
+
+
 def simulate_network(
     scenario: Scenario,
     rng: dict[str, np.random.Generator],
     *,
     trace: bool = False,
     engine: str = "auto",
+    block_cpis: int | None = None,
 ) -> tuple[TargetHistory, NodeHistory]:
-    """The policy-independent part of a run: ground truth, update schedule and nodes.
+    """The policy-independent part of a run, whole: ground truth, update schedule and nodes.
 
-    It depends on no FC field of the scenario (capacity, fusion, ages, α, β, γ, ...), so one
-    result can serve every policy and capacity of a seed.
+    For tests, benchmarks and the literal reference; a run itself consumes the node stage
+    block by block (:func:`simulate_group`) and never holds all of it.
     """
+    check_engine(engine)
     truth = simulate_targets(scenario, rng["scene"])
     is_update = rng["schedule"].random(scenario.n_cpi) < scenario.update_prob
-    history = simulate_nodes(scenario, truth, is_update, rng["noise"], trace=trace, engine=engine)
+    history = simulate_nodes(
+        scenario, truth, is_update, rng["noise"], trace=trace, block_cpis=block_cpis
+    )
     return truth, history
 
 
@@ -181,162 +259,56 @@ def run_fusion_center(
     trace: bool = False,
     engine: str = "auto",
 ) -> RunResult:
-    """Run the fusion center and the policy over a precomputed network history.
-
-    With ``engine`` "auto" (numba installed) or "numba", the policies that have a compiled
-    form (:func:`compiled_policy`) run in the compiled fusion center; every other policy,
-    and ``engine="numpy"``, runs the Python one. Both give bit-identical results.
-    """
+    """Run the fusion center and the policy over a whole, precomputed network history."""
+    check_engine(engine)
     sc = scenario
-    m = sc.n_nodes
     if hasattr(policy, "reset"):
         policy.reset()
-    last_event = _last_true(history.interesting)
-    code = compiled_policy(policy)
-    if code is not None and use_kernel(engine):
-        raw = _run_compiled(sc, truth, history, policy, code, last_event, rng)
-        return _result(sc, truth, history, policy, raw, last_event, seed, trace)
-    fc = FusionCenter(sc)
-    cpis = history.update_cpis
-    recorder = Recorder(m, sc.n_selected)
-
-    # Flags in closed form, equivalent to Algorithm 1 (docs/model.md): A_k is raised iff
-    # node k had an interesting CPI after its last selection and fewer than a_max CPIs ago.
-    last_selected = np.full(m, -1, dtype=np.intp)
-    for i, cpi in enumerate(cpis.tolist()):
-        last = last_event[cpi]
-        available = (last > last_selected) & (cpi - last < sc.flag_hold)
-        upd = fc.update(
-            t=i + 1,
-            cpi=cpi,
-            available=available,
-            policy=policy,
-            rng=rng,
-            nodes=history,
-            snapshot=history.snapshot(i),
-            n_ids=truth.n_targets,
-        )
-        last_selected[upd.selected] = cpi
-        recorder.record(upd, fc)
-    return _result(sc, truth, history, policy, recorder.raw(), last_event, seed, trace)
-
-
-def compiled_policy(policy: Any) -> int | None:
-    """The compiled fusion center's code for ``policy``, or None if it has none.
-
-    Exactly the classes crnsim ships (not subclasses, which may change behaviour): AoI with
-    the greedy-matching solver, UCB, random selection, round-robin and full feedback.
-    """
-    if type(policy) is AoI and policy.method == "greedy-matching" and policy.age in AGES:
-        return _kernels.POLICY_AOI_GREEDY
-    if type(policy) is RoundRobin:
-        return _kernels.POLICY_ROUND_ROBIN
-    if type(policy) is Full:
-        return _kernels.POLICY_FULL
-    if type(policy) is UCB and policy.reward in REWARDS:
-        return _kernels.POLICY_UCB
-    if type(policy) is Random:
-        # Its draws depend only on (M, C) and its rng, so they are made ahead of the
-        # compiled loop, with the same calls in the same order as the Python one makes.
-        return _kernels.POLICY_SCRIPTED
-    return None
-
-
-_FUSION_CODES = {
-    "mean": _kernels.FUSE_MEAN,
-    "information": _kernels.FUSE_INFORMATION,
-    "covariance-intersection": _kernels.FUSE_INTERSECTION,
-}
-
-
-def _run_compiled(
-    sc: Scenario,
-    truth: TargetHistory,
-    history: NodeHistory,
-    policy: Any,
-    code: int,
-    last_event: np.ndarray,
-    rng: np.random.Generator,
-) -> RawRecord:
-    """The fusion center in the compiled kernel; bit-identical to the Python one."""
-    cpis = history.update_cpis
-    u, m, n_ids = cpis.size, sc.n_nodes, truth.n_targets
-    n_sel = sc.n_selected
-    cap_tracks = max(u * n_ids, 1)
-    cap_peaks = max(history.snap_track.size, 1)
-    out = {
-        "selected": np.zeros((u, n_sel), dtype=np.intp),
-        "available": np.zeros((u, m), dtype=bool),
-        "counts": np.zeros((u, 4), dtype=np.intp),
-        "track_id": np.zeros(cap_tracks, dtype=np.intp),
-        "track_period": np.zeros(cap_tracks, dtype=np.intp),
-        "track_age": np.zeros(cap_tracks),
-        "track_pos": np.zeros((cap_tracks, 2)),
-        "peak_period": np.zeros(cap_peaks, dtype=np.intp),
-        "peak_id": np.zeros(cap_peaks, dtype=np.intp),
-        "peak_age": np.zeros(cap_peaks),
-    }
-    age_offset = 1.0 if code == _kernels.POLICY_AOI_GREEDY and policy.age == "incremented" else 0.0
-    scripted = np.zeros((u, n_sel), dtype=np.intp)
-    if code == _kernels.POLICY_SCRIPTED:
-        stub = make_view(t=1, cpi=0, capacity=n_sel, available=np.zeros(m, dtype=bool),
-                         track_ids=np.zeros(0, np.intp), ages=np.zeros(0),
-                         visibility=np.zeros((m, 0), np.int8), variances=np.zeros((m, 0)),
-                         scenario=sc)  # fmt: skip
-        for i in range(u):
-            scripted[i] = validate_selection(policy.select(stub, rng), stub, "Random")
-    ucb_counts, ucb_means = np.zeros(m, dtype=np.intp), np.zeros(m)
-    is_ucb = code == _kernels.POLICY_UCB
-    n_tracks, n_peaks = _kernels.fusion_center_loop(
-        cpis, np.ascontiguousarray(last_event[cpis]), history.snapshot_offsets,
-        history.snap_track, history.node, history.target, history.variance, history.snap_pos,
-        history.snap_vel, history.snap_cov, n_ids, m, n_sel, sc.flag_hold, code, age_offset,
-        sc.alpha, sc.beta, sc.gamma, _FUSION_CODES[sc.fusion], sc.age_unit == "cpi",
-        sc.between_updates == "predict", sc.report_variance == "filter", sc.dt,
-        *kalman.noise_terms(sc.dt, sc.process_noise), out["selected"], out["available"],
-        out["counts"], out["track_id"], out["track_period"], out["track_age"],
-        out["track_pos"], out["peak_period"], out["peak_id"], out["peak_age"],
-        float(policy.c) if is_ucb else 1.0, is_ucb and policy.reward == "mean", ucb_counts,
-        ucb_means, scripted,
-    )  # fmt: skip
-    if is_ucb:
-        policy.counts_, policy.mean_reward_ = ucb_counts, ucb_means
-    if code == _kernels.POLICY_ROUND_ROBIN and u:
-        policy.next_ = int(out["selected"][-1, -1]) + 1
-    return RawRecord(
-        cpi=cpis,
-        selected=out["selected"],
-        available=out["available"],
-        counts=out["counts"],
-        track_period=out["track_period"][:n_tracks],
-        track_id=out["track_id"][:n_tracks],
-        track_age=out["track_age"][:n_tracks],
-        track_pos=out["track_pos"][:n_tracks],
-        peak_period=out["peak_period"][:n_peaks],
-        peak_id=out["peak_id"][:n_peaks],
-        peak_age=out["peak_age"][:n_peaks],
+    tracks = NodeTracks(
+        history.node,
+        history.target,
+        history.variance,
+        history.started,
+        history.last_measured,
+        history.retired,
     )
+    block = NodeBlock(
+        first_cpi=0,
+        end_cpi=sc.n_cpi,
+        first_period=0,
+        update_cpis=history.update_cpis,
+        last_event=history.last_event,
+        snapshot_offsets=history.snapshot_offsets,
+        snap_track=history.snap_track,
+        snap_state=np.ascontiguousarray(np.column_stack((history.snap_pos, history.snap_vel))),
+        snap_cov=history.snap_cov,
+        interesting=history.interesting,
+    )
+    run = FCRun(sc, policy, rng, tracks, truth.n_targets, int(history.update_cpis.size))
+    run.advance(block)
+    raw = raw_record(history.update_cpis, run.finish())
+    return _result(sc, truth, history.update_cpis, policy, raw, seed, history if trace else None)
 
 
 def _result(
     sc: Scenario,
     truth: TargetHistory,
-    history: NodeHistory,
+    update_cpis: np.ndarray,
     policy: Any,
     raw: RawRecord,
-    last_event: np.ndarray,
     seed: int,
-    trace: bool,
+    history: NodeHistory | None,
 ) -> RunResult:
     """The RunResult of a run, from what its fusion center recorded."""
     m = sc.n_nodes
     periods, errors, peaks, node_table = build_tables(raw, truth)
     tables = None
-    if trace:
+    if history is not None:
+        assert history.trace is not None
+        last_event = _last_true(history.interesting)
         selections = np.zeros((sc.n_cpi, m), dtype=bool)
         rows = np.repeat(raw.cpi, raw.selected.shape[1])
         selections[rows, raw.selected.ravel()] = True
-        assert history.trace is not None
         # The flag after CPI n, before any update period at n: selections strictly before n.
         sel_before = np.vstack((np.full((1, m), -1), _last_true(selections)[:-1]))
         flags = (last_event > sel_before) & (

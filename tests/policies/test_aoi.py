@@ -12,12 +12,7 @@ from hypothesis.extra import numpy as hnp
 
 from crnsim.errors import ConfigError
 from crnsim.policies import METHODS, NOT_VISIBLE, UNKNOWN, VISIBLE, AoI, aoi_weights, make_view
-from crnsim.policies.aoi import (
-    _coverage_enumerate,
-    _coverage_milp,
-    coverage_value,
-    solve,
-)
+from crnsim.policies.aoi import _coverage_milp, coverage_value, solve
 from crnsim.policies.base import View, random_view, validate_selection
 from crnsim.scenario import Scenario
 
@@ -328,7 +323,7 @@ def test_additive_takes_largest_row_sums(problem: Problem) -> None:
 def test_enumeration_and_milp_agree(w: np.ndarray, c: int) -> None:
     n = min(c, w.shape[0])
     nw = np.ones(w.shape[0])
-    by_enum = coverage_value(w, _coverage_enumerate(w, n, nw))
+    by_enum = coverage_value(w, solve(w, n, "coverage", nw))
     by_milp = coverage_value(w, _coverage_milp(w, n, nw))
     # the MILP's tie-breaking bonus may cost at most n·ε, ε = 1e-6·max(1, max|W|)
     slack = n * 1e-6 * max(1.0, float(np.abs(w).max())) + 1e-9

@@ -45,11 +45,12 @@ def _advance(policy: RoundRobin, view: View) -> list[int]:
 # --- random -------------------------------------------------------------------------------
 
 
-def test_random_is_rng_choice_as_drawn() -> None:
+def test_random_takes_the_smallest_of_m_uniforms() -> None:
     view = _view(9, 4)
     got = Random().select(view, np.random.default_rng(5))
     assert got.dtype == np.intp
-    assert got.tolist() == np.random.default_rng(5).choice(9, 4, replace=False).tolist()
+    u = np.random.default_rng(5).random(9)
+    assert got.tolist() == np.argsort(u, kind="stable")[:4].tolist()
 
 
 def test_random_is_uniform() -> None:

@@ -1,12 +1,12 @@
 """Fusion rules: how the fusion center combines several nodes' reports of one track."""
 
 from crnsim.errors import ConfigError
-from crnsim.fusion.base import FusionRule
+from crnsim.fusion.base import Fusion, FusionRule, fuse_groups
 from crnsim.fusion.information import InformationFusion
 from crnsim.fusion.intersection import CovarianceIntersection
 from crnsim.fusion.mean import MeanFusion
 
-RULES: dict[str, type] = {
+RULES: dict[str, type[FusionRule]] = {
     "mean": MeanFusion,
     "information": InformationFusion,
     "covariance-intersection": CovarianceIntersection,
@@ -24,11 +24,17 @@ def make_rule(name: str) -> FusionRule:
     return rule
 
 
+#: The compiled kernels' code of each rule name.
+CODES: dict[str, int] = {name: int(rule.code) for name, rule in RULES.items()}
+
 __all__ = [
+    "CODES",
     "RULES",
     "CovarianceIntersection",
+    "Fusion",
     "FusionRule",
     "InformationFusion",
     "MeanFusion",
+    "fuse_groups",
     "make_rule",
 ]

@@ -1,18 +1,12 @@
-"""Information-weighted (inverse-covariance) fusion of independent estimates."""
+"""Information fusion: the reports as independent estimates, weighted by their precision."""
 
 from __future__ import annotations
 
-import numpy as np
-
-from crnsim.fusion.base import FloatArray, IntArray, weighted_information_fusion
+from crnsim.fusion.base import Fusion, FusionRule
 
 
-class InformationFusion:
-    """P = (Σ Pᵢ⁻¹)⁻¹, x = P Σ Pᵢ⁻¹ xᵢ: optimal if the reports' errors are independent."""
+class InformationFusion(FusionRule):
+    """P⁻¹ = Σ Pᵢ⁻¹, x = P Σ Pᵢ⁻¹ xᵢ (inverse-covariance weighting)."""
 
     name = "information"
-
-    def __call__(
-        self, group: IntArray, n_groups: int, pos: FloatArray, vel: FloatArray, cov: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        return weighted_information_fusion(group, n_groups, pos, vel, cov, np.ones(group.shape[0]))
+    code = Fusion.INFORMATION

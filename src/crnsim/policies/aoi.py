@@ -29,16 +29,16 @@ lowest index. With no tracks (``J == 0``) every method selects by node weight, t
 
 from __future__ import annotations
 
-import itertools
 import math
-from functools import lru_cache
+from enum import IntEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
+from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.base import NOT_VISIBLE, VISIBLE, FloatArray, IntArray
+from crnsim.policies.base import NOT_VISIBLE, VISIBLE, BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
@@ -46,14 +46,54 @@ if TYPE_CHECKING:
 #: Names of the solver methods accepted by :func:`solve` and :class:`AoI`.
 METHODS = ("greedy-matching", "hungarian", "coverage", "coverage-greedy", "additive")
 
-#: Exact coverage enumerates all C-subsets when there are at most this many ...
+#: Exact coverage enumerates all C-subsets when there are at most this many; otherwise it
+#: solves an integer program (scipy's HiGHS), in Python.
 _MAX_COMBINATIONS = 20_000
-#: ... and the enumeration touches at most this many matrix entries; otherwise it uses MILP.
-_MAX_ENUMERATION_WORK = 5_000_000
 
 
 #: Readings of Δ_j[t] in the AoI weights (see :class:`AoI`).
 AGES = ("previous", "incremented")
+
+
+class Method(IntEnum):
+    """The solver methods, as the codes the compiled kernels take."""
+
+    GREEDY_MATCHING = 0
+    HUNGARIAN = 1
+    COVERAGE = 2
+    COVERAGE_GREEDY = 3
+    ADDITIVE = 4
+
+
+#: Method name -> code.
+METHOD_CODES = dict(zip(METHODS, (int(m) for m in Method), strict=True))
+
+
+@njit
+def weights_into(
+    available: BoolArray,
+    ages: FloatArray,
+    visibility: npt.NDArray[np.int8],
+    variances: FloatArray,
+    alpha: float,
+    beta: float,
+    gamma: float,
+    age_offset: float,
+    w: FloatArray,
+    nw: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """``W_kj = α̃_k F_kj`` into ``w`` (M, J) and ``α̃_k`` into ``nw`` (M,)."""
+    for k in range(w.shape[0]):
+        nw[k] = 1.0 if available[k] else alpha
+        for j in range(w.shape[1]):
+            vis = visibility[k, j]
+            if vis == VISIBLE:
+                f = (ages[j] + age_offset) / variances[k, j]
+            elif vis == NOT_VISIBLE:
+                f = gamma
+            else:
+                f = beta
+            w[k, j] = nw[k] * f
 
 
 def aoi_weights(view: View, age_offset: float = 0.0) -> tuple[FloatArray, FloatArray]:
@@ -75,16 +115,21 @@ def aoi_weights(view: View, age_offset: float = 0.0) -> tuple[FloatArray, FloatA
         ``α̃_k``: 1 for an available node, α otherwise.
     """
     sc = view.scenario
-    vis = np.asarray(view.visibility)
-    # Variances are NaN unless VISIBLE, so Δ/σ is NaN exactly where the other cases apply.
-    ages = np.asarray(view.ages, dtype=np.float64)
-    if age_offset:
-        ages = ages + age_offset
-    fresh = ages / np.asarray(view.variances, dtype=np.float64)
-    unseen = np.where(vis == NOT_VISIBLE, sc.gamma, sc.beta)
-    node_weight = np.where(np.asarray(view.available, dtype=bool), 1.0, sc.alpha)
-    weights = node_weight[:, None] * np.where(vis == VISIBLE, fresh, unseen)
-    return weights, node_weight
+    w = np.empty((view.n_nodes, view.n_tracks))
+    nw = np.empty(view.n_nodes)
+    weights_into(
+        np.ascontiguousarray(view.available, dtype=np.bool_),
+        np.ascontiguousarray(view.ages, dtype=np.float64),
+        np.ascontiguousarray(view.visibility, dtype=np.int8),
+        np.ascontiguousarray(view.variances, dtype=np.float64),
+        float(sc.alpha),
+        float(sc.beta),
+        float(sc.gamma),
+        float(age_offset),
+        w,
+        nw,
+    )
+    return w, nw
 
 
 def solve(
@@ -119,6 +164,14 @@ def solve(
     ValueError
         If ``weights`` is not 2-D or not finite, ``node_weight`` has the wrong length, or
         ``capacity`` is negative.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from crnsim.policies.aoi import solve
+    >>> weights = np.array([[3.0, 0.0], [2.0, 2.5], [0.0, 1.0]])  # 3 nodes, 2 tracks
+    >>> solve(weights, capacity=2, method="coverage").tolist()
+    [0, 1]
     """
     if method not in METHODS:
         raise ConfigError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
@@ -136,41 +189,293 @@ def solve(
             raise ValueError(f"node_weight must have shape ({n_nodes},), got {nw.shape}")
     if int(capacity) < 0:
         raise ValueError(f"capacity must be >= 0, got {capacity}")
-    return _solve(w, int(capacity), method, nw)
+    return _solve(
+        np.ascontiguousarray(w), int(capacity), METHOD_CODES[method], np.ascontiguousarray(nw)
+    )
 
 
-def _solve(w: FloatArray, capacity: int, method: str, nw: FloatArray) -> IntArray:
-    """:func:`solve` on validated arguments (w finite (M, J), nw (M,), method known)."""
+def _solve(w: FloatArray, capacity: int, code: int, nw: FloatArray) -> IntArray:
+    """:func:`solve` on validated arguments; exact coverage above the enumeration limit
+    goes to the integer program (Python, scipy)."""
     n = min(capacity, w.shape[0])
+    out = np.zeros(n, dtype=np.intp)
+    if not solve_into(code, w, n, nw, out):
+        out = _coverage_milp(w, n, nw)
+    return out
+
+
+def enumerable(n_nodes: int, capacity: int) -> bool:
+    """Whether exact coverage enumerates the subsets (else it solves an integer program)."""
+    return math.comb(n_nodes, min(capacity, n_nodes)) <= _MAX_COMBINATIONS
+
+
+# --- the compiled solvers: each takes (W (M, J), n with 1 <= n <= M, node_weight (M,)) ----
+@njit
+def solve_into(
+    code: int, w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> bool:  # pragma: no cover - compiled
+    """Select ``n`` nodes into ``out`` by method ``code``; False if exact coverage needs
+    the integer program (more than the enumeration limit of subsets)."""
     if n == 0:
-        return np.zeros(0, dtype=np.intp)
+        return True
     if w.shape[1] == 0:
-        return _priority(nw)[:n]
-    return _SOLVERS[method](w, n, nw)
+        _fill(out, 0, n, nw)
+        return True
+    if code == Method.GREEDY_MATCHING:
+        _greedy_matching(w, n, nw, out)
+    elif code == Method.HUNGARIAN:
+        _hungarian(w, n, nw, out)
+    elif code == Method.COVERAGE:
+        if _n_combinations(w.shape[0], n) > _MAX_COMBINATIONS:
+            return False
+        _coverage_enumerate(w, n, nw, out)
+    elif code == Method.COVERAGE_GREEDY:
+        _coverage_greedy(w, n, nw, out)
+    else:
+        _additive(w, n, nw, out)
+    return True
 
 
-# --- helpers ------------------------------------------------------------------------------
-def _priority(node_weight: FloatArray) -> IntArray:
-    """All nodes by node weight descending, then lowest index: (M,) intp."""
-    return np.argsort(-node_weight, kind="stable").astype(np.intp)
+@njit
+def _n_combinations(m: int, n: int) -> int:  # pragma: no cover - compiled
+    """C(m, n), or some number above the enumeration limit once it passes it."""
+    total = 1
+    for i in range(n):
+        total = total * (m - i) // (i + 1)
+        if total > 10 * _MAX_COMBINATIONS * (i + 1):
+            return total
+    return total
 
 
-def _fill(chosen: list[int], n: int, node_weight: FloatArray) -> IntArray:
-    """``chosen`` followed by the best other nodes by :func:`_priority`, ``n`` in all."""
-    if len(chosen) >= n:
-        return np.asarray(chosen[:n], dtype=np.intp)
-    order = _priority(node_weight)
-    free = np.ones(node_weight.shape[0], dtype=bool)
-    free[chosen] = False
-    rest = order[free[order]][: n - len(chosen)]
-    return np.concatenate([np.asarray(chosen, dtype=np.intp), rest]).astype(np.intp)
+@njit
+def _fill(out: IntArray, n_chosen: int, n: int, nw: FloatArray) -> None:  # pragma: no cover
+    """Complete ``out[:n_chosen]`` to ``n`` nodes with the others by node weight
+    descending, then lowest index."""
+    m = nw.shape[0]
+    taken = np.zeros(m, dtype=np.bool_)
+    for c in range(n_chosen):
+        taken[out[c]] = True
+    order = np.argsort(-nw, kind="mergesort")
+    c = n_chosen
+    for r in range(m):
+        if c >= n:
+            break
+        k = order[r]
+        if not taken[k]:
+            out[c] = k
+            c += 1
 
 
-def _best(score: FloatArray, node_weight: FloatArray, open_: npt.NDArray[np.bool_]) -> int:
-    """Index of the open node with the largest score; ties by node weight, then index."""
-    s = np.where(open_, score, -np.inf)
-    tied = open_ & (s == s.max())
-    return int(np.argmax(np.where(tied, node_weight, -np.inf)))
+@njit
+def _greedy_matching(
+    w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """Repeatedly the largest remaining W_kj (row-major first among ties); delete its row
+    and column; fill by node weight."""
+    m, n_tracks = w.shape
+    left = w.copy()
+    n_pick = min(n, n_tracks)
+    for c in range(n_pick):
+        best = -np.inf
+        bk, bj = 0, 0
+        for k in range(m):
+            for j in range(n_tracks):
+                if left[k, j] > best:
+                    best = left[k, j]
+                    bk, bj = k, j
+        out[c] = bk
+        for j in range(n_tracks):
+            left[bk, j] = -np.inf
+        for k in range(m):
+            left[k, bj] = -np.inf
+    _fill(out, n_pick, n, nw)
+
+
+@njit
+def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
+    """Minimum-cost assignment of every row of ``cost`` (r, s), r ≤ s, to a distinct
+    column: the shortest-augmenting-path Hungarian algorithm with potentials, O(r² s).
+    Returns the column of each row."""
+    r, s = cost.shape
+    u = np.zeros(r + 1)
+    v = np.zeros(s + 1)
+    p = np.zeros(s + 1, dtype=np.intp)  # p[j]: row (1-based) assigned to column j
+    way = np.zeros(s + 1, dtype=np.intp)
+    for i in range(1, r + 1):
+        p[0] = i
+        j0 = 0
+        minv = np.full(s + 1, np.inf)
+        used = np.zeros(s + 1, dtype=np.bool_)
+        while True:
+            used[j0] = True
+            i0 = p[j0]
+            delta = np.inf
+            j1 = 0
+            for j in range(1, s + 1):
+                if not used[j]:
+                    cur = cost[i0 - 1, j - 1] - u[i0] - v[j]
+                    if cur < minv[j]:
+                        minv[j] = cur
+                        way[j] = j0
+                    if minv[j] < delta:
+                        delta = minv[j]
+                        j1 = j
+            for j in range(s + 1):
+                if used[j]:
+                    u[p[j]] += delta
+                    v[j] -= delta
+                else:
+                    minv[j] -= delta
+            j0 = j1
+            if p[j0] == 0:
+                break
+        while True:
+            j1 = way[j0]
+            p[j0] = p[j1]
+            j0 = j1
+            if j0 == 0:
+                break
+    col = np.full(r, -1, dtype=np.intp)
+    for j in range(1, s + 1):
+        if p[j] > 0:
+            col[p[j] - 1] = j - 1
+    return col
+
+
+@njit
+def _hungarian(
+    w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """A maximum-weight assignment of nodes to tracks, then the n nodes with the largest
+    assigned weight (ties by node weight, then lowest index); fill by node weight."""
+    m, n_tracks = w.shape
+    if m <= n_tracks:
+        col = _assignment(-w)
+        rows = np.arange(m)
+        assigned = np.empty(m)
+        for k in range(m):
+            assigned[k] = w[k, col[k]]
+    else:
+        node = _assignment(-w.T.copy())  # each track to a distinct node
+        order = np.argsort(node, kind="mergesort")
+        rows = node[order]
+        assigned = np.empty(n_tracks)
+        for i in range(n_tracks):
+            assigned[i] = w[rows[i], order[i]]
+    n_rows = rows.shape[0]
+    taken = np.zeros(n_rows, dtype=np.bool_)
+    n_pick = min(n, n_rows)
+    for c in range(n_pick):
+        best = -1
+        for i in range(n_rows):
+            if taken[i]:
+                continue
+            if (
+                best < 0
+                or assigned[i] > assigned[best]
+                or (assigned[i] == assigned[best] and nw[rows[i]] > nw[rows[best]])
+            ):
+                best = i
+        taken[best] = True
+        out[c] = rows[best]
+    _fill(out, n_pick, n, nw)
+
+
+@njit
+def _top(
+    score: FloatArray, nw: FloatArray, open_: BoolArray, n: int, out: IntArray, at: int
+) -> None:  # pragma: no cover - compiled
+    """The ``n`` open nodes with the largest score (ties by node weight, then lowest
+    index) into ``out[at:]``, closing them."""
+    for c in range(n):
+        best = -1
+        for k in range(score.shape[0]):
+            if not open_[k]:
+                continue
+            if best < 0 or score[k] > score[best] or (score[k] == score[best] and nw[k] > nw[best]):
+                best = k
+        open_[best] = False
+        out[at + c] = best
+
+
+@njit
+def _additive(
+    w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """The n largest row sums; ties by node weight, then lowest index."""
+    m = w.shape[0]
+    total = np.zeros(m)
+    for k in range(m):
+        for j in range(w.shape[1]):
+            total[k] += w[k, j]
+    _top(total, nw, np.ones(m, dtype=np.bool_), n, out, 0)
+
+
+@njit
+def _coverage_greedy(
+    w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """Greedy maximisation of f(K) = Σ_j max_{k∈K} W_kj (first pick: the largest row
+    sum, since f(∅) contributes nothing)."""
+    m, n_tracks = w.shape
+    open_ = np.ones(m, dtype=np.bool_)
+    gain = np.zeros(m)
+    best = np.zeros(n_tracks)
+    for c in range(n):
+        for k in range(m):
+            g = 0.0
+            for j in range(n_tracks):
+                if c == 0:
+                    g += w[k, j]
+                elif w[k, j] > best[j]:
+                    g += w[k, j] - best[j]
+            gain[k] = g
+        _top(gain, nw, open_, 1, out, c)
+        k = out[c]
+        for j in range(n_tracks):
+            if c == 0 or w[k, j] > best[j]:
+                best[j] = w[k, j]
+
+
+@njit
+def _coverage_enumerate(
+    w: FloatArray, n: int, nw: FloatArray, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """Exact coverage by enumerating every n-subset in lexicographic order.
+
+    Ties in the objective go to the larger Σ node weight, then to the lexicographically
+    smallest subset.
+    """
+    m, n_tracks = w.shape
+    idx = np.arange(n)
+    best_value = -np.inf
+    best_nw = -np.inf
+    picked = np.empty(n)
+    while True:
+        value = 0.0
+        for j in range(n_tracks):
+            top = w[idx[0], j]
+            for c in range(1, n):
+                if w[idx[c], j] > top:
+                    top = w[idx[c], j]
+            value += top
+        if value >= best_value:
+            for c in range(n):
+                picked[c] = nw[idx[c]]
+            total = np.sort(picked).sum()  # sorted: equal multisets give equal sums
+            if value > best_value or total > best_nw:
+                best_value = value
+                best_nw = total
+                for c in range(n):
+                    out[c] = idx[c]
+        i = n - 1  # the next subset
+        while i >= 0 and idx[i] == m - n + i:
+            i -= 1
+        if i < 0:
+            break
+        idx[i] += 1
+        for c in range(i + 1, n):
+            idx[c] = idx[c - 1] + 1
 
 
 def coverage_value(weights: FloatArray, selected: npt.ArrayLike) -> float:
@@ -186,83 +491,6 @@ def coverage_value(weights: FloatArray, selected: npt.ArrayLike) -> float:
     if k.size == 0 or w.shape[1] == 0:
         return 0.0
     return float(w[k].max(axis=0).sum())
-
-
-# --- methods: each takes (W (M, J), n with 1 <= n <= M, node_weight (M,)), J >= 1 ----------
-def _greedy_matching(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    n_tracks = w.shape[1]
-    left = w.copy()
-    chosen: list[int] = []
-    for _ in range(min(n, n_tracks)):
-        k, j = divmod(int(np.argmax(left)), n_tracks)  # row-major first among ties
-        chosen.append(k)
-        left[k, :] = -np.inf
-        left[:, j] = -np.inf
-    return _fill(chosen, n, nw)
-
-
-def _hungarian(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    from scipy import optimize  # imported here: it is slow to import and rarely needed
-
-    rows, cols = optimize.linear_sum_assignment(w, maximize=True)
-    rows = np.asarray(rows, dtype=np.intp)
-    assigned = w[rows, np.asarray(cols)]
-    # lexsort: last key is primary; stable, so equal keys keep ascending row order
-    ranked = rows[np.lexsort((-nw[rows], -assigned))]
-    return _fill(ranked[:n].tolist(), n, nw)
-
-
-def _additive(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    return np.lexsort((-nw, -w.sum(axis=1)))[:n].astype(np.intp)
-
-
-def _coverage_greedy(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    open_ = np.ones(w.shape[0], dtype=bool)
-    # f(∅) contributes nothing, so the first gain is the row sum
-    k = _best(w.sum(axis=1), nw, open_)
-    chosen = [k]
-    open_[k] = False
-    best = w[k].copy()  # (J,) the credited weight of each track so far
-    for _ in range(n - 1):
-        gain = np.maximum(w - best, 0.0).sum(axis=1)
-        k = _best(gain, nw, open_)
-        chosen.append(k)
-        open_[k] = False
-        best = np.maximum(best, w[k])
-    return np.asarray(chosen, dtype=np.intp)
-
-
-def _coverage(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    n_nodes, n_tracks = w.shape
-    count = math.comb(n_nodes, n)
-    if count <= _MAX_COMBINATIONS and count * n * n_tracks <= _MAX_ENUMERATION_WORK:
-        return _coverage_enumerate(w, n, nw)
-    return _coverage_milp(w, n, nw)
-
-
-@lru_cache(maxsize=64)
-def _combinations(n_nodes: int, n: int) -> IntArray:
-    """All n-subsets of range(n_nodes) in lexicographic order: (comb(M, n), n) intp."""
-    combos = np.array(list(itertools.combinations(range(n_nodes), n)), dtype=np.intp)
-    combos.flags.writeable = False
-    return combos
-
-
-def _coverage_enumerate(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
-    """Exact coverage by enumerating every n-subset.
-
-    Ties in the objective go to the larger Σ node weight, then to the lexicographically
-    smallest subset.
-    """
-    combos = _combinations(w.shape[0], n)
-    best = w[combos[:, 0]]  # (n_combos, J); a loop over the n picks, not over tracks
-    for i in range(1, n):
-        best = np.maximum(best, w[combos[:, i]])
-    value = best.sum(axis=1)
-    top = value == value.max()
-    # sort before summing: subsets with equal node-weight multisets get bit-equal sums
-    total_nw = np.where(top, np.sort(nw[combos], axis=1).sum(axis=1), -np.inf)
-    return combos[int(np.argmax(total_nw))].copy()
 
 
 def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
@@ -284,7 +512,7 @@ def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
     n_nodes, n_tracks = w.shape
     n_z = n_nodes * n_tracks
     rank = np.empty(n_nodes)
-    rank[_priority(nw)] = np.arange(n_nodes)
+    rank[np.argsort(-nw, kind="stable")] = np.arange(n_nodes)
     eps = 1e-6 * max(1.0, float(np.abs(w).max()))
     bonus = eps * (n_nodes - rank) / n_nodes
     cost = -np.concatenate([bonus, w.ravel()])  # z is row-major: z[k * J + j]
@@ -315,15 +543,6 @@ def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
     y = np.asarray(res.x[:n_nodes])
     chosen = np.sort(np.argsort(-y, kind="stable")[:n]).astype(np.intp)
     return chosen
-
-
-_SOLVERS = {
-    "greedy-matching": _greedy_matching,
-    "hungarian": _hungarian,
-    "coverage": _coverage,
-    "coverage-greedy": _coverage_greedy,
-    "additive": _additive,
-}
 
 
 class AoI:
@@ -362,4 +581,4 @@ class AoI:
         weights, node_weight = aoi_weights(
             view, age_offset=1.0 if self.age == "incremented" else 0.0
         )
-        return _solve(weights, view.capacity, self.method, node_weight)
+        return _solve(weights, view.capacity, METHOD_CODES[self.method], node_weight)

@@ -6,10 +6,27 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from crnsim.policies.base import IntArray
+from crnsim.engine.jit import njit
+from crnsim.policies.base import BoolArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
+
+
+@njit
+def select_into(available: BoolArray, out: IntArray) -> None:  # pragma: no cover - compiled
+    """Every node in index order if ``out.size`` ≥ M; else the first ``out.size`` nodes,
+    available ones first, each group by lowest index."""
+    if out.shape[0] >= available.shape[0]:
+        for k in range(available.shape[0]):
+            out[k] = k
+        return
+    c = 0
+    for want in (True, False):
+        for k in range(available.shape[0]):
+            if c < out.shape[0] and available[k] == want:
+                out[c] = k
+                c += 1
 
 
 class Full:
@@ -30,7 +47,6 @@ class Full:
         -------
         (view.capacity,) intp
         """
-        if view.capacity >= view.n_nodes:
-            return np.arange(view.n_nodes, dtype=np.intp)
-        unavailable = ~np.asarray(view.available, dtype=bool)
-        return np.argsort(unavailable, kind="stable")[: view.capacity].astype(np.intp)
+        out = np.empty(view.capacity, dtype=np.intp)
+        select_into(np.ascontiguousarray(view.available, dtype=np.bool_), out)
+        return out

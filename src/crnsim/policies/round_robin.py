@@ -6,10 +6,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from crnsim.engine.jit import njit
 from crnsim.policies.base import IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
+
+
+@njit
+def select_into(start: int, n_nodes: int, out: IntArray) -> None:  # pragma: no cover
+    """The ``out.size`` nodes from ``start`` on, cyclically."""
+    for c in range(out.shape[0]):
+        out[c] = (start + c) % n_nodes
 
 
 class RoundRobin:
@@ -41,8 +49,9 @@ class RoundRobin:
         -------
         (view.capacity,) intp
         """
-        start = getattr(self, "next_", 0) % view.n_nodes
-        return ((start + np.arange(view.capacity)) % view.n_nodes).astype(np.intp)
+        out = np.empty(view.capacity, dtype=np.intp)
+        select_into(getattr(self, "next_", 0) % view.n_nodes, view.n_nodes, out)
+        return out
 
     def observe(self, reports: Reports) -> None:
         """Advance the cycle past the last node selected in this update period."""

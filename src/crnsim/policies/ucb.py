@@ -8,6 +8,9 @@ it takes them all and fills with the highest-index others. Ties go to the lowest
 Reward of a selected node (``reward="sum"``, default): ``Σ 1/σ_kj`` over the tracks it
 reported, divided by the number of FC tracks after the update (0 when there are none).
 ``reward="mean"``: the mean of ``1/σ_kj`` over the tracks it reported (0 if none).
+
+:func:`select_into` and :func:`observe_into` are the only implementation: :class:`UCB`'s
+methods call them, and so does the compiled engine.
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.base import FloatArray, IntArray
+from crnsim.policies.base import BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
@@ -34,6 +38,69 @@ def check_ucb_options(c: object, reward: object) -> None:
         raise ConfigError(f"unknown UCB reward {reward!r} (choose from {', '.join(REWARDS)})")
     if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c) or c < 0:
         raise ConfigError(f"UCB exploration constant c must be a finite number >= 0, got {c!r}")
+
+
+@njit
+def index_into(counts: IntArray, means: FloatArray, t: int, c: float, out: FloatArray) -> None:
+    """The UCB1 index of every node in update period ``t`` into ``out`` (+inf if untried)."""
+    log_t = math.log(max(t, 1))
+    for k in range(counts.shape[0]):
+        if counts[k] > 0:
+            out[k] = means[k] + c * math.sqrt(2.0 * log_t / counts[k])
+        else:
+            out[k] = np.inf
+
+
+@njit
+def select_into(
+    available: BoolArray, counts: IntArray, means: FloatArray, t: int, c: float, out: IntArray
+) -> None:  # pragma: no cover - compiled
+    """``out.size`` nodes: available first, each group by index descending, then lowest node."""
+    m = counts.shape[0]
+    index = np.empty(m)
+    index_into(counts, means, t, c, index)
+    taken = np.zeros(m, dtype=np.bool_)
+    for s in range(out.shape[0]):
+        pick = -1
+        for k in range(m):
+            if taken[k]:
+                continue
+            if pick < 0:
+                pick = k
+                continue
+            ua, ub = not available[k], not available[pick]
+            if ua < ub or (ua == ub and index[k] > index[pick]):
+                pick = k
+        taken[pick] = True
+        out[s] = pick
+
+
+@njit
+def observe_into(
+    counts: IntArray,
+    means: FloatArray,
+    selected: IntArray,
+    node: IntArray,
+    variance: FloatArray,
+    n_tracks: int,
+    mean_reward: bool,
+) -> None:  # pragma: no cover - compiled
+    """Score each selected node's report rows (node (R,), variance (R,)) and update the
+    counts and running means in place. A selected node with no rows gets reward 0."""
+    m = counts.shape[0]
+    total = np.zeros(m)
+    rows = np.zeros(m)
+    for r in range(node.shape[0]):
+        total[node[r]] += 1.0 / variance[r]
+        rows[node[r]] += 1.0
+    for s in range(selected.shape[0]):
+        k = selected[s]
+        if mean_reward:
+            reward = total[k] / rows[k] if rows[k] > 0 else 0.0
+        else:
+            reward = total[k] / n_tracks if n_tracks > 0 else 0.0
+        counts[k] += 1
+        means[k] += (reward - means[k]) / counts[k]
 
 
 class UCB:
@@ -70,12 +137,17 @@ class UCB:
         self.counts_ = np.zeros(0, dtype=np.intp)
         self.mean_reward_ = np.zeros(0)
 
+    def _ensure(self, n_nodes: int) -> None:
+        if getattr(self, "counts_", None) is None or self.counts_.size != n_nodes:
+            self.reset()
+            self.counts_ = np.zeros(n_nodes, dtype=np.intp)
+            self.mean_reward_ = np.zeros(n_nodes)
+
     def index(self, t: int) -> FloatArray:
         """The UCB1 index of every node in update period ``t``: (M,) float, +inf if untried."""
-        n = self.counts_
-        log_t = math.log(max(int(t), 1))
-        bonus = self.c * np.sqrt(2.0 * log_t / np.maximum(n, 1))
-        return np.where(n > 0, self.mean_reward_ + bonus, np.inf)
+        out = np.empty(self.counts_.size)
+        index_into(self.counts_, self.mean_reward_, int(t), float(self.c), out)
+        return out
 
     def select(self, view: View, rng: np.random.Generator) -> IntArray:
         """Play the available nodes with the highest index; ``rng`` is unused.
@@ -88,14 +160,11 @@ class UCB:
         (view.capacity,) intp
             Available nodes first, each group by index descending, then lowest node index.
         """
-        if getattr(self, "counts_", None) is None or self.counts_.size != view.n_nodes:
-            self.reset()
-            self.counts_ = np.zeros(view.n_nodes, dtype=np.intp)
-            self.mean_reward_ = np.zeros(view.n_nodes)
-        unavailable = ~np.asarray(view.available, dtype=bool)
-        # lexsort: last key is primary; stable, so equal keys keep ascending node order
-        order = np.lexsort((-self.index(view.t), unavailable))
-        return order[: view.capacity].astype(np.intp)
+        self._ensure(view.n_nodes)
+        out = np.empty(view.capacity, dtype=np.intp)
+        available = np.ascontiguousarray(view.available, dtype=np.bool_)
+        select_into(available, self.counts_, self.mean_reward_, int(view.t), float(self.c), out)
+        return out
 
     def observe(self, reports: Reports) -> None:
         """Score each selected node's report and update ``counts_`` and ``mean_reward_``.
@@ -104,18 +173,12 @@ class UCB:
         """
         if getattr(self, "counts_", None) is None or self.counts_.size == 0:
             raise RuntimeError("UCB.observe called before UCB.select")
-        n_nodes = self.counts_.size
-        selected = np.asarray(reports.selected, dtype=np.intp)
-        node = np.asarray(reports.node, dtype=np.intp)
-        inverse = 1.0 / np.asarray(reports.variance, dtype=np.float64)
-        size = max(n_nodes, int(node.max()) + 1 if node.size else 0)
-        total = np.bincount(node, weights=inverse, minlength=size)[selected]
-        if self.reward == "sum":
-            reward = total / reports.n_tracks if reports.n_tracks > 0 else np.zeros(selected.size)
-        else:
-            rows = np.bincount(node, minlength=size)[selected]
-            reward = np.divide(total, rows, out=np.zeros(selected.size), where=rows > 0)
-        self.counts_[selected] += 1
-        self.mean_reward_[selected] += (reward - self.mean_reward_[selected]) / self.counts_[
-            selected
-        ]
+        observe_into(
+            self.counts_,
+            self.mean_reward_,
+            np.ascontiguousarray(reports.selected, dtype=np.intp),
+            np.ascontiguousarray(reports.node, dtype=np.intp),
+            np.ascontiguousarray(reports.variance, dtype=np.float64),
+            int(reports.n_tracks),
+            self.reward == "mean",
+        )

@@ -1,0 +1,93 @@
+"""The one decorator every compiled step uses: numba's ``njit``, or the plain function.
+
+numba is a core dependency, so the steps are compiled wherever crnsim is installed. If numba
+is installed but cannot be imported (a numba release that refuses this numpy, say), crnsim
+says so once, in one line, and runs the very same functions as plain Python: slower, with
+the same results. ``NUMBA_DISABLE_JIT=1`` gives that pure-Python form on purpose, for
+stepping through a kernel in a debugger; every compiled function's Python body is also at
+``fn.py_func``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import warnings
+from collections.abc import Callable
+from contextlib import contextmanager
+from functools import cache
+from pathlib import Path
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _load() -> tuple[Any, str | None]:
+    try:
+        import numba
+    except Exception as exc:
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return None, f"{type(exc).__name__}: {reason}"
+    return numba, None
+
+
+_numba, IMPORT_ERROR = _load()
+
+#: Whether the steps are compiled (numba imported, and NUMBA_DISABLE_JIT not set).
+COMPILED = _numba is not None and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
+
+if IMPORT_ERROR is not None:
+    warnings.warn(
+        f"crnsim: numba could not be imported ({IMPORT_ERROR}); running the engine as plain "
+        "Python (same results, much slower). Reinstall numba to fix: pip install -U numba",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+
+
+@cache
+def cache_dir() -> str:
+    """Where compiled steps are cached: one folder per version of crnsim's source code.
+
+    numba checks a cached function against its own file's time stamp only, not against the
+    functions it calls, so a kernel compiled against an older step in another file would be
+    reused, silently. Keying the folder by a hash of every source file of the package
+    rules that out. The folder is below ``NUMBA_CACHE_DIR`` if set, else the user's cache.
+    """
+    package = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    root = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "crnsim"
+    )
+    return os.path.join(root, "numba-" + digest.hexdigest()[:16])
+
+
+@contextmanager
+def _cache_location() -> Any:
+    config = _numba.core.config
+    before = config.CACHE_DIR
+    config.CACHE_DIR = cache_dir()
+    try:
+        yield
+    finally:
+        config.CACHE_DIR = before
+
+
+def njit(fn: F | None = None, *, inline: bool = False) -> Any:
+    """Compile ``fn`` with numba (cached on disk, no fastmath), or return it unchanged.
+
+    ``inline=True`` inlines a small step into its callers (numba's ``inline="always"``).
+    Without fastmath every compiled step does the arithmetic in the order written, so a
+    run's results do not depend on the machine's vector width.
+    """
+    if fn is None:
+        return lambda f: njit(f, inline=inline)
+    if _numba is None:
+        fn.py_func = fn  # type: ignore[attr-defined]
+        return fn
+    options = {"inline": "always"} if inline else {}
+    with _cache_location():
+        return _numba.njit(cache=True, nogil=True, **options)(fn)

@@ -1,0 +1,373 @@
+"""The fusion center's loop over update periods, compiled, with every policy plugged in.
+
+Two drivers run the same compiled steps of :mod:`crnsim.fusion_center` (poll, gather, apply):
+
+* :func:`run_periods`, wholly compiled, for the built-in policies: each policy's selection
+  and learning are its own compiled functions (``select_into``/``observe_into`` in its
+  module), the very ones its Python methods call.
+* :func:`python_period`, one period driven from Python, for any other policy: the FC steps
+  are compiled, and only the policy's ``select``/``observe`` run as Python.
+
+A run is fed the node stage's blocks as they come (:class:`FCRun`), so its memory is bounded
+by the live tracks and the record of what was measured.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from crnsim import fusion_center as fcm
+from crnsim.engine.jit import njit
+from crnsim.nodes import NodeBlock, NodeTracks
+from crnsim.policies import aoi, full, random, round_robin, ucb
+from crnsim.policies.aoi import AoI
+from crnsim.policies.base import Reports, make_view
+from crnsim.policies.full import Full
+from crnsim.policies.random import Random
+from crnsim.policies.round_robin import RoundRobin
+from crnsim.policies.ucb import UCB
+from crnsim.scenario import Scenario
+
+IntArray = npt.NDArray[np.intp]
+
+
+class Code(IntEnum):
+    """The built-in policies the compiled loop runs."""
+
+    AOI = 0
+    UCB = 1
+    RANDOM = 2
+    ROUND_ROBIN = 3
+    FULL = 4
+
+
+#: A built-in policy as the compiled loop takes it: its code; float parameters
+#: (α, β, γ, age offset, UCB c, UCB mean-reward flag); AoI's method; learned state (UCB
+#: counts and means, round-robin's next node); a block's pre-drawn uniforms (random).
+Kernel = namedtuple("Kernel", "code fparams method counts means next_node uniforms")
+
+
+def compiled_kernel(policy: Any, sc: Scenario) -> Any:
+    """The compiled loop's form of ``policy``, or None if it has none.
+
+    Exactly the classes crnsim ships (a subclass may change behaviour, so it runs as the
+    Python policy it is). Exact coverage whose C-subsets exceed the enumeration limit solves
+    an integer program each period, in Python, so it too runs through the Python driver.
+    """
+    m = sc.n_nodes
+    zeros_i, zeros_f = np.zeros(m, dtype=np.intp), np.zeros(m)
+    fp = np.zeros(6)
+    fp[:3] = sc.alpha, sc.beta, sc.gamma
+    method = 0
+    kind = type(policy)
+    if kind is AoI:
+        if policy.method not in aoi.METHODS or policy.age not in aoi.AGES:
+            return None  # its select raises the ConfigError
+        if policy.method == "coverage" and not aoi.enumerable(m, sc.n_selected):
+            return None
+        code = Code.AOI
+        fp[3] = 1.0 if policy.age == "incremented" else 0.0
+        method = aoi.METHOD_CODES[policy.method]
+    elif kind is UCB:
+        policy.reset()  # validates c and reward
+        code = Code.UCB
+        fp[4] = float(policy.c)
+        fp[5] = policy.reward == "mean"
+    elif kind is Random:
+        code = Code.RANDOM
+    elif kind is RoundRobin:
+        code = Code.ROUND_ROBIN
+    elif kind is Full:
+        code = Code.FULL
+    else:
+        return None
+    return Kernel(
+        int(code), fp, method, zeros_i, zeros_f, np.zeros(1, dtype=np.intp), np.zeros((0, m))
+    )
+
+
+#: One block of the node stage as the kernels take it, plus each node track's description.
+Snapshots = namedtuple(
+    "Snapshots", "cpis last_event offsets track state cov node_of target_of sigma_of"
+)
+
+
+def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
+    return Snapshots(
+        block.update_cpis,
+        block.last_event,
+        block.snapshot_offsets,
+        block.snap_track,
+        block.snap_state,
+        block.snap_cov,
+        tracks.node,
+        tracks.target,
+        tracks.variance,
+    )
+
+
+@njit
+def _select(
+    pk: Any, fc: Any, t: int, p: int, available: Any, sel: IntArray
+) -> None:  # pragma: no cover - compiled
+    """Step 2 for a built-in policy."""
+    if pk.code == Code.AOI:
+        n_act = fc.counters[0]
+        m = available.shape[0]
+        ages = np.empty(n_act)
+        vis = np.empty((m, n_act), dtype=np.int8)
+        var = np.empty((m, n_act))
+        fcm.gather(fc, ages, vis, var)
+        w = np.empty((m, n_act))
+        nw = np.empty(m)
+        aoi.weights_into(
+            available,
+            ages,
+            vis,
+            var,
+            pk.fparams[0],
+            pk.fparams[1],
+            pk.fparams[2],
+            pk.fparams[3],
+            w,
+            nw,
+        )
+        aoi.solve_into(pk.method, w, sel.shape[0], nw, sel)
+    elif pk.code == Code.UCB:
+        ucb.select_into(available, pk.counts, pk.means, t, pk.fparams[4], sel)
+    elif pk.code == Code.RANDOM:
+        random.select_into(pk.uniforms[p], sel)
+    elif pk.code == Code.ROUND_ROBIN:
+        round_robin.select_into(pk.next_node[0] % available.shape[0], available.shape[0], sel)
+    else:
+        full.select_into(available, sel)
+
+
+@njit
+def _observe(pk: Any, sel: IntArray, rep: Any) -> None:  # pragma: no cover - compiled
+    """What a built-in policy learns after the period (UCB's rewards, the cycle's advance)."""
+    if pk.code == Code.UCB:
+        n = rep.n[0]
+        ucb.observe_into(
+            pk.counts, pk.means, sel, rep.node[:n], rep.variance[:n], rep.n[1], pk.fparams[5] != 0.0
+        )
+    elif pk.code == Code.ROUND_ROBIN and sel.shape[0] > 0:
+        pk.next_node[0] = sel[sel.shape[0] - 1] + 1
+
+
+@njit
+def run_periods(
+    fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, pk: Any, first_period: int, p_start: int
+) -> int:  # pragma: no cover - compiled
+    """Run the block's update periods from ``p_start`` on with a built-in policy.
+
+    Returns the index of the first period not run: the block's end, or a period for which
+    ``rec`` has no room (the caller grows it and calls again from there).
+    """
+    n_sel = rec.selected.shape[1]
+    flag_hold = int(prm[fcm.P_FLAG_HOLD])
+    sel = np.empty(n_sel, dtype=np.intp)
+    for p in range(p_start, sn.cpis.shape[0]):
+        lo, hi = sn.offsets[p], sn.offsets[p + 1]
+        need = fc.counters[0] + hi - lo
+        if rec.used[0] + need > rec.track_id.shape[0] or rec.used[1] + need > rec.peak_id.shape[0]:
+            return p
+        i = first_period + p
+        cpi = sn.cpis[p]
+        available = rec.available[i]
+        fcm.poll(fc, sn.last_event[p], cpi, flag_hold, available)
+        _select(pk, fc, i + 1, p, available, sel)
+        fcm.apply(
+            fc,
+            prm,
+            cpi,
+            i,
+            sel,
+            lo,
+            hi,
+            sn.track,
+            sn.state,
+            sn.cov,
+            sn.node_of,
+            sn.target_of,
+            sn.sigma_of,
+            rec,
+            rep,
+        )
+        _observe(pk, sel, rep)
+    return sn.cpis.shape[0]
+
+
+@njit
+def begin_period(
+    fc: Any, prm: Any, sn: Any, rec: Any, first_period: int, p: int
+) -> tuple[Any, Any, Any]:  # pragma: no cover - compiled
+    """Step 1 of a Python-driven period, and what the policy sees: ages, visibility and
+    variances of the active tracks (fresh arrays, the policy may keep them)."""
+    i = first_period + p
+    fcm.poll(fc, sn.last_event[p], sn.cpis[p], int(prm[fcm.P_FLAG_HOLD]), rec.available[i])
+    n_act = fc.counters[0]
+    m = rec.available.shape[1]
+    ages = np.empty(n_act)
+    vis = np.empty((m, n_act), dtype=np.int8)
+    var = np.empty((m, n_act))
+    fcm.gather(fc, ages, vis, var)
+    return ages, vis, var
+
+
+@njit
+def end_period(
+    fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first_period: int, p: int, sel: IntArray
+) -> int:  # pragma: no cover - compiled
+    """Steps 3–8 of a Python-driven period; 0, or 1/2 if ``sel`` is out of range/repeated."""
+    problem = fcm.check_selection(sel, fc.last_selected.shape[0], fc.chosen)
+    if problem:
+        return problem
+    lo, hi = sn.offsets[p], sn.offsets[p + 1]
+    fcm.apply(
+        fc,
+        prm,
+        sn.cpis[p],
+        first_period + p,
+        sel,
+        lo,
+        hi,
+        sn.track,
+        sn.state,
+        sn.cov,
+        sn.node_of,
+        sn.target_of,
+        sn.sigma_of,
+        rec,
+        rep,
+    )
+    return 0
+
+
+class FCRun:
+    """The fusion center and the policy of one run, fed the node stage block by block.
+
+    Parameters
+    ----------
+    scenario
+        The configuration (its FC fields: capacity, fusion, ages, α, β, γ, ...).
+    policy
+        The policy object; ``reset()`` has been called.
+    rng
+        The policy stream.
+    tracks
+        The node tracks of the run.
+    n_ids, n_periods
+        Target ids and update periods of the run.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        policy: Any,
+        rng: np.random.Generator,
+        tracks: NodeTracks,
+        n_ids: int,
+        n_periods: int,
+    ) -> None:
+        sc = scenario
+        self.scenario, self.policy, self.rng, self.tracks = sc, policy, rng, tracks
+        self.name = type(policy).__name__
+        self.kernel = compiled_kernel(policy, sc)
+        self.fc = fcm.new_state(sc.n_nodes, n_ids)
+        self.prm = fcm.fc_params(sc)
+        per_period = max(int(sc.mean_targets) + 8, 16)
+        self.rec = fcm.new_record(
+            n_periods, sc.n_selected, sc.n_nodes, min(n_periods, 1 << 14) * per_period
+        )
+        self.observe = getattr(policy, "observe", None)
+
+    def advance(self, block: NodeBlock) -> None:
+        """Run the update periods of one block of the node stage."""
+        sn = snapshots(block, self.tracks)
+        n_periods = block.update_cpis.size
+        if n_periods == 0:
+            return
+        width = int(np.diff(block.snapshot_offsets).max())
+        rep = fcm.new_reports(width)
+        if self.kernel is not None:
+            pk = self.kernel
+            if pk.code == Code.RANDOM:  # the same draws, in the same order, as Random.select
+                pk = self.kernel = pk._replace(
+                    uniforms=self.rng.random((n_periods, self.scenario.n_nodes))
+                )
+            p = 0
+            while p < n_periods:
+                p = run_periods(self.fc, self.prm, sn, self.rec, rep, pk, block.first_period, p)
+                if p < n_periods:
+                    self._grow(sn, p)
+            return
+        for p in range(n_periods):
+            self._grow(sn, p)
+            self._python_period(sn, rep, block.first_period, p)
+
+    def _grow(self, sn: Any, p: int) -> None:
+        need = int(self.fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p])
+        self.rec = fcm.grow_record(self.rec, need)
+
+    def _python_period(self, sn: Any, rep: Any, first_period: int, p: int) -> None:
+        sc, fc, rec = self.scenario, self.fc, self.rec
+        i = first_period + p
+        ages, vis, var = begin_period(fc, self.prm, sn, rec, first_period, p)
+        n_act = int(fc.counters[0])
+        view = make_view(
+            t=i + 1,
+            cpi=int(sn.cpis[p]),
+            capacity=sc.n_selected,
+            available=rec.available[i].copy(),
+            track_ids=fc.ids[:n_act].copy(),
+            ages=ages,
+            visibility=vis,
+            variances=var,
+            scenario=sc,
+        )
+        sel = selection(self.policy.select(view, self.rng), sc.n_selected, self.name)
+        problem = end_period(fc, self.prm, sn, rec, rep, first_period, p, sel)
+        if problem:
+            what = f"a node outside [0, {sc.n_nodes})" if problem == 1 else "repeated nodes"
+            raise RuntimeError(f"{self.name}.select returned {what}: {sel.tolist()}")
+        if self.observe is not None:
+            n = int(rep.n[0])
+            self.observe(
+                Reports(
+                    t=i + 1,
+                    selected=sel.copy(),
+                    node=rep.node[:n].copy(),
+                    track_id=rep.track_id[:n].copy(),
+                    variance=rep.variance[:n].copy(),
+                    n_tracks=int(rep.n[1]),
+                )
+            )
+
+    def finish(self) -> Any:
+        """The record, trimmed; the learned state is written back to the policy object."""
+        pk = self.kernel
+        if pk is not None and pk.code == Code.UCB:
+            self.policy.counts_, self.policy.mean_reward_ = pk.counts, pk.means
+        if pk is not None and pk.code == Code.ROUND_ROBIN and self.rec.selected.shape[0]:
+            self.policy.next_ = int(pk.next_node[0])
+        return self.rec
+
+
+def selection(selected: Any, capacity: int, name: str) -> IntArray:
+    """A policy's answer as a fresh (C,) intp array, or ``RuntimeError`` naming what is wrong.
+
+    Always a copy: a policy may reuse one output array from period to period, and the
+    record must keep what it answered each time.
+    """
+    arr = np.asarray(selected)
+    if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise RuntimeError(f"{name}.select must return a 1-D array of integers, got {arr!r}")
+    if arr.size != capacity:
+        raise RuntimeError(f"{name}.select returned {arr.size} nodes, expected capacity {capacity}")
+    return np.array(arr, dtype=np.intp, copy=True)
