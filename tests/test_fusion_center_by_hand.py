@@ -141,7 +141,7 @@ def test_two_selected_nodes_are_averaged():
     # Target 1 is reported by rows 1 (x = 20) and 2 (x = 30): the mean is 25.
     np.testing.assert_allclose(fc.state[1, :2], [25.0, 1.5])
     # Both tracks are new this period, so node 1's not reporting target 0 leaves it UNKNOWN.
-    assert fc.visibility[:, :2].tolist() == [[VISIBLE, VISIBLE], [UNKNOWN, VISIBLE]]
+    assert fc.visibility[:2].T.tolist() == [[VISIBLE, VISIBLE], [UNKNOWN, VISIBLE]]
 
 
 def test_a_track_started_by_another_node_stays_unknown():
@@ -150,7 +150,7 @@ def test_a_track_started_by_another_node_stays_unknown():
     fc, _, _ = run([[0, 1]], h=h, n_nodes=3, capacity=2)
     # Node 1 reported nothing, but both tracks are new this period: still UNKNOWN (step 5
     # comes before step 7).
-    assert fc.visibility[1, :2].tolist() == [UNKNOWN, UNKNOWN]
+    assert fc.visibility[:2, 1].tolist() == [UNKNOWN, UNKNOWN]
 
 
 @pytest.mark.parametrize("rule", ["information", "covariance-intersection"])

@@ -33,9 +33,10 @@ BoolArray = npt.NDArray[np.bool_]
 #:
 #: active, closed : (N,) bool — active FC tracks (𝒩̂) and tracks retired for good;
 #: state (N, 4), cov (N, 3) — fused estimates and factored covariances; age (N,) — Δ_j;
-#: visibility (M, N) int8 — VISIBLE (𝒩_k,FC), NOT_VISIBLE (Ñ_k,FC) or UNKNOWN;
-#: variances (M, N) — last reported variance, NaN unless VISIBLE; ids (N,) — the active ids,
-#: ascending, ``ids[:counters[0]]``; counters — (n_active, last update CPI);
+#: visibility (N, M) int8 — VISIBLE (𝒩_k,FC), NOT_VISIBLE (Ñ_k,FC) or UNKNOWN, a track's
+#: row contiguous; variances (N, M) — last reported variance, NaN unless VISIBLE;
+#: ids (N,) — the active ids, ascending, ``ids[:counters[0]]``;
+#: counters — (n_active, last update CPI);
 #: last_selected (M,) — CPI of each node's last selection; the rest is scratch.
 FCState = namedtuple(
     "FCState",
@@ -85,13 +86,13 @@ def new_state(n_nodes: int, n_ids: int) -> Any:
         np.zeros((n, 4)),
         np.zeros((n, 3)),
         np.zeros(n),
-        np.full((n_nodes, n), UNKNOWN, dtype=np.int8),
-        np.full((n_nodes, n), np.nan),
+        np.full((n, n_nodes), UNKNOWN, dtype=np.int8),
+        np.full((n, n_nodes), np.nan),
         np.zeros(n, dtype=np.intp),
         np.array([0, -1], dtype=np.intp),
         np.full(n_nodes, -1, dtype=np.intp),
         np.zeros(n_nodes, dtype=np.bool_),
-        np.zeros((n_nodes, n), dtype=np.bool_),
+        np.zeros((n, n_nodes), dtype=np.bool_),
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.intp),
@@ -125,8 +126,8 @@ def gather(fc: Any, ages: FloatArray, visibility: Any, variances: FloatArray) ->
         j = fc.ids[jj]
         ages[jj] = fc.age[j]
         for k in range(visibility.shape[0]):
-            visibility[k, jj] = fc.visibility[k, j]
-            variances[k, jj] = fc.variances[k, j]
+            visibility[k, jj] = fc.visibility[j, k]
+            variances[k, jj] = fc.variances[j, k]
 
 
 @njit
@@ -193,7 +194,7 @@ def apply(
             n_rows += 1
     for r in range(n_rows):
         trk = snap_track[rows[r]]
-        fc.reported[node_of[trk], target_of[trk]] = True
+        fc.reported[target_of[trk], node_of[trk]] = True
     # 6. Retirement: a track a selected node reported before and no longer reports (only
     # active tracks can be VISIBLE in the table).
     n_retired = 0
@@ -203,22 +204,22 @@ def apply(
         drop = False
         for c in range(n_sel):
             k = selected[c]
-            if fc.visibility[k, j] == VISIBLE and not fc.reported[k, j]:
+            if fc.visibility[j, k] == VISIBLE and not fc.reported[j, k]:
                 drop = True
         if drop:
             fc.active[j] = False
             fc.closed[j] = True
             n_retired += 1
             for k in range(m):
-                fc.visibility[k, j] = UNKNOWN
-                fc.variances[k, j] = np.nan
+                fc.visibility[j, k] = UNKNOWN
+                fc.variances[j, k] = np.nan
         else:  # 5's Ñ: the tracks active before this period's new ones
             ids[n_known] = j
             n_known += 1
             fc.was_active[j] = True
     for r in range(n_rows):
         trk = snap_track[rows[r]]
-        fc.reported[node_of[trk], target_of[trk]] = False
+        fc.reported[target_of[trk], node_of[trk]] = False
     # 7. Fusion of the reports of open tracks; an id the FC lacks starts a track.
     group = np.empty(n_rows, dtype=np.intp)
     slot = fc.scratch_ids  # fused id of each group, in order of first report
@@ -280,12 +281,12 @@ def apply(
     for c in range(n_sel):
         k = selected[c]
         for jj in range(n_known):
-            fc.visibility[k, ids[jj]] = NOT_VISIBLE
-            fc.variances[k, ids[jj]] = np.nan
+            fc.visibility[ids[jj], k] = NOT_VISIBLE
+            fc.variances[ids[jj], k] = np.nan
     for r in range(n_kept):
         k, j = rep.node[r], rep.track_id[r]
-        fc.visibility[k, j] = VISIBLE
-        fc.variances[k, j] = rep.variance[r]
+        fc.visibility[j, k] = VISIBLE
+        fc.variances[j, k] = rep.variance[r]
     # The active list: the known tracks merged with the new ones, ascending.
     n_new = n_known + n_started
     merged = np.empty(n_new, dtype=np.intp)

@@ -17,6 +17,7 @@ the same order either way; a test checks this).
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -103,13 +104,14 @@ def node_tracks(scenario: Scenario, truth: TargetHistory, is_update: BoolArray) 
 
 
 # The compiled kernel's arguments, grouped by what travels together.
-_Tracks = namedtuple("_Tracks", "node variance started retired")
+_Tracks = namedtuple("_Tracks", "node target variance started last_measured retired")
+#: held: the held tracks, ascending, ``held[:counters[0]]``; counters[1]: tracks begun.
 _Filters = namedtuple("_Filters", "state cov held counters last_event innov_now")
-_Measurements = namedtuple("_Measurements", "track_of row noise sd start")
+_Truth = namedtuple("_Truth", "position rows_start first")
 _Outputs = namedtuple(
     "_Outputs",
     "snap_offsets snap_track snap_state snap_cov last_event interesting "
-    "trace_cpi trace_track trace_state trace_innov z",
+    "trace_cpi trace_track trace_state trace_innov meas_cpi meas_track z",
 )
 
 
@@ -117,9 +119,9 @@ _Outputs = namedtuple(
 def _node_block(
     tr: _Tracks,
     st: _Filters,
-    ms: _Measurements,
+    truth: _Truth,
+    noise: FloatArray,
     out: _Outputs,
-    positions: FloatArray,
     is_update: BoolArray,
     n0: int,
     n1: int,
@@ -129,8 +131,9 @@ def _node_block(
     """Run the node filters over CPIs ``n0 … n1 − 1``, in place.
 
     ``params`` is (dt, q_pp, q_pv, q_vv, d_I, v_max², n_cpi). In each CPI: drop the tracks the
-    timeout retires; predict the held ones; update those measured (z = truth + noise·√σ);
-    start the new ones at their first measurement, at rest; mark the interesting CPIs (an
+    timeout retires; predict the held ones; update those measured (z = truth + noise·√σ,
+    the noise rows taken in order: CPI, then track); start the new ones (tracks
+    ``counters[1]`` on) at their first measurement, at rest; mark the interesting CPIs (an
     initiation, a retirement, an innovation ≥ d_I); after an update CPI, copy the held
     tracks into the snapshot and each node's last interesting CPI into ``out.last_event``.
     """
@@ -148,6 +151,7 @@ def _node_block(
     p = 0
     snap = 0
     trace_row = 0
+    r = 0
     for n in range(n0, n1):
         # Retirement by the timeout: a track is held in CPIs started … retired − 1.
         kept = 0
@@ -164,16 +168,30 @@ def _node_block(
         n_held = kept
         for h in range(n_held):
             kalman.predict_row(st.state, st.cov, held[h], dt, qpp, qpv, qvv)
-        for r in range(ms.start[n - n0], ms.start[n - n0 + 1]):
-            t = ms.track_of[r]
-            row = ms.row[r]
-            zx = positions[row, 0] + ms.noise[r, 0] * ms.sd[r]
-            zy = positions[row, 1] + ms.noise[r, 1] * ms.sd[r]
+        # The measured tracks, ascending: the held ones still measured, then the new ones
+        # (the highest numbers, in order of initiation).
+        n_old = n_held
+        while st.counters[1] < tr.started.shape[0] and tr.started[st.counters[1]] == n:
+            held[n_held] = st.counters[1]
+            st.counters[1] += 1
+            n_held += 1
+        for h in range(n_held):
+            t = held[h]
+            if tr.last_measured[t] < n:
+                continue
+            j = tr.target[t]
+            row = truth.rows_start[j] + (n - truth.first[j])
+            sd = math.sqrt(tr.variance[t])
+            zx = truth.position[row, 0] + noise[r, 0] * sd
+            zy = truth.position[row, 1] + noise[r, 1] * sd
             if trace:
                 out.z[r, 0] = zx
                 out.z[r, 1] = zy
+                out.meas_cpi[r] = n
+                out.meas_track[r] = t
+            r += 1
             k = tr.node[t]
-            if tr.started[t] == n:  # initiations come last in a CPI: the highest numbers
+            if h >= n_old:  # a new track
                 st.state[t, 0] = zx
                 st.state[t, 1] = zy
                 st.state[t, 2] = 0.0
@@ -181,8 +199,6 @@ def _node_block(
                 st.cov[t, 0] = tr.variance[t]
                 st.cov[t, 1] = 0.0
                 st.cov[t, 2] = vmax2
-                held[n_held] = t
-                n_held += 1
                 st.last_event[k] = n
                 out.interesting[n - n0, k] = True
             else:
@@ -292,13 +308,16 @@ class NodeStage:
             block_cpis = int(np.clip(BLOCK_ROWS / per_cpi, 8, 4096))
         self.block_cpis = max(int(block_cpis), 1)
         self.update_cpis = np.flatnonzero(self.is_update).astype(np.intp)
-        self._tracks = _Tracks(tr.node, tr.variance, tr.started, tr.retired)
+        self._tracks = _Tracks(
+            tr.node, tr.target, tr.variance, tr.started, tr.last_measured, tr.retired
+        )
+        self._truth = _Truth(truth.position, truth.rows_start, truth.first)
         p = tr.size
         self._filters = _Filters(
             np.zeros((p, 4)),
             np.zeros((p, 3)),
             np.zeros(p, dtype=np.intp),
-            np.zeros(1, dtype=np.intp),
+            np.zeros(2, dtype=np.intp),
             np.full(sc.n_nodes, NEVER, dtype=np.intp),
             np.full(p, np.nan),
         )
@@ -322,30 +341,22 @@ class NodeStage:
             yield self._block(n0, min(n0 + self.block_cpis, n_cpi))
 
     def _block(self, n0: int, n1: int) -> NodeBlock:
-        tr, sc, truth = self.tracks, self.scenario, self.truth
+        tr, sc = self.tracks, self.scenario
         m = sc.n_nodes
-        # The tracks measured in this block: started before n1, last measured at n0 or later.
+        # Measurements in this block: tracks started before n1, last measured at n0 or later.
         begun = int(np.searchsorted(tr.started, n1, side="left"))
         cand = np.concatenate((self._pending, np.arange(self._begun, begun, dtype=np.intp)))
         cand = cand[tr.last_measured[cand] >= n0]
         self._begun = begun
         self._pending = cand[tr.last_measured[cand] >= n1]
-        lo = np.maximum(tr.started[cand], n0)
-        hi = np.minimum(tr.last_measured[cand], n1 - 1)
-        n_meas = hi - lo + 1
-        track_of = np.repeat(cand, n_meas)
-        offset = np.cumsum(n_meas) - n_meas
-        cpi_of = np.arange(track_of.size, dtype=np.intp) - np.repeat(offset, n_meas)
-        cpi_of += np.repeat(lo, n_meas)
-        # Time-major, tracks ascending within a CPI (stable; 16-bit keys: a radix sort).
-        order = np.argsort((cpi_of - n0).astype(np.uint16), kind="stable")
-        track_of, cpi_of = track_of[order], cpi_of[order]
-        tgt = tr.target[track_of]
-        row = truth.rows_start[tgt] + (cpi_of - truth.first[tgt])
-        noise = self.rng.standard_normal((track_of.size, 2))
-        sd = np.sqrt(tr.variance[track_of])
-        start = np.searchsorted(cpi_of, np.arange(n0, n1 + 1), side="left").astype(np.intp)
-        ms = _Measurements(track_of, row.astype(np.intp), noise, sd, start)
+        n_meas = int(
+            (
+                np.minimum(tr.last_measured[cand], n1 - 1) - np.maximum(tr.started[cand], n0) + 1
+            ).sum()
+        )
+        # Drawn at once, in the order the kernel takes them (CPI, then track): the stream
+        # does not depend on the block size.
+        noise = self.rng.standard_normal((n_meas, 2))
 
         # Snapshot sizes: tracks held at the end of each update CPI u, started ≤ u < retired.
         first_period = int(np.searchsorted(self.update_cpis, n0))
@@ -374,14 +385,16 @@ class NodeStage:
             np.zeros(n_trace, dtype=np.intp),
             np.zeros((n_trace, 4)),
             np.zeros(n_trace),
-            np.zeros((track_of.size if self.trace else 0, 2)),
+            np.zeros(n_meas if self.trace else 0, dtype=np.intp),
+            np.zeros(n_meas if self.trace else 0, dtype=np.intp),
+            np.zeros((n_meas if self.trace else 0, 2)),
         )
         _node_block(
             self._tracks,
             self._filters,
-            ms,
+            self._truth,
+            noise,
             out,
-            truth.position,
             self.is_update,
             n0,
             n1,
@@ -393,12 +406,12 @@ class NodeStage:
             trace = {
                 "measurements": pd.DataFrame(
                     {
-                        "cpi": cpi_of,
-                        "node": tr.node[track_of],
-                        "target_id": tgt,
+                        "cpi": out.meas_cpi,
+                        "node": tr.node[out.meas_track],
+                        "target_id": tr.target[out.meas_track],
                         "zx": out.z[:, 0],
                         "zy": out.z[:, 1],
-                        "variance": tr.variance[track_of],
+                        "variance": tr.variance[out.meas_track],
                     }
                 ),
                 "node_tracks": pd.DataFrame(

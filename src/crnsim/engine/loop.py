@@ -203,50 +203,72 @@ def run_periods(
     return sn.cpis.shape[0]
 
 
+#: status of :func:`python_periods`: [resume at, selection problem, current period,
+#: last period applied (−1: none)].
+RESUME, PROBLEM, CURRENT, APPLIED = range(4)
+
+
 @njit
-def begin_period(
-    fc: Any, prm: Any, sn: Any, rec: Any, first_period: int, p: int
-) -> tuple[Any, Any, Any]:  # pragma: no cover - compiled
-    """Step 1 of a Python-driven period, and what the policy sees: ages, visibility and
-    variances of the active tracks (fresh arrays, the policy may keep them)."""
-    i = first_period + p
-    fcm.poll(fc, sn.last_event[p], sn.cpis[p], int(prm[fcm.P_FLAG_HOLD]), rec.available[i])
-    n_act = fc.counters[0]
+def python_periods(
+    fc: Any,
+    prm: Any,
+    sn: Any,
+    rec: Any,
+    rep: Any,
+    first_period: int,
+    p_start: int,
+    sel: IntArray,
+    status: IntArray,
+) -> Any:  # pragma: no cover - compiled
+    """The block's update periods from ``p_start`` on, for a policy that runs as Python.
+
+    A compiled generator: for each period it polls and gathers what the FC knows, yields
+    (ages, visibility, variances) — fresh arrays, which the policy may keep — and, when
+    resumed, applies the selection the caller wrote into ``sel``. So the FC's state stays
+    in compiled code for the whole block and the caller pays only for the policy's own
+    calls. It stops early, with ``status[RESUME]`` at the period, when ``rec`` lacks room,
+    or with ``status[PROBLEM]`` set when the selection is out of range (1) or repeated (2).
+    """
+    flag_hold = int(prm[fcm.P_FLAG_HOLD])
     m = rec.available.shape[1]
-    ages = np.empty(n_act)
-    vis = np.empty((m, n_act), dtype=np.int8)
-    var = np.empty((m, n_act))
-    fcm.gather(fc, ages, vis, var)
-    return ages, vis, var
-
-
-@njit
-def end_period(
-    fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first_period: int, p: int, sel: IntArray
-) -> int:  # pragma: no cover - compiled
-    """Steps 3–8 of a Python-driven period; 0, or 1/2 if ``sel`` is out of range/repeated."""
-    problem = fcm.check_selection(sel, fc.last_selected.shape[0], fc.chosen)
-    if problem:
-        return problem
-    lo, hi = sn.offsets[p], sn.offsets[p + 1]
-    fcm.apply(
-        fc,
-        prm,
-        sn.cpis[p],
-        first_period + p,
-        sel,
-        lo,
-        hi,
-        sn.track,
-        sn.state,
-        sn.cov,
-        sn.node_of,
-        sn.target_of,
-        sn.sigma_of,
-        rec,
-        rep,
-    )
-    return 0
+    for p in range(p_start, sn.cpis.shape[0]):
+        lo, hi = sn.offsets[p], sn.offsets[p + 1]
+        need = fc.counters[0] + hi - lo
+        if rec.used[0] + need > rec.track_id.shape[0] or rec.used[1] + need > rec.peak_id.shape[0]:
+            status[RESUME] = p
+            return
+        i = first_period + p
+        fcm.poll(fc, sn.last_event[p], sn.cpis[p], flag_hold, rec.available[i])
+        n_act = fc.counters[0]
+        ages = np.empty(n_act)
+        vis = np.empty((m, n_act), dtype=np.int8)
+        var = np.empty((m, n_act))
+        fcm.gather(fc, ages, vis, var)
+        status[CURRENT] = p
+        yield ages, vis, var
+        problem = fcm.check_selection(sel, m, fc.chosen)
+        if problem:
+            status[PROBLEM] = problem
+            return
+        fcm.apply(
+            fc,
+            prm,
+            sn.cpis[p],
+            i,
+            sel,
+            lo,
+            hi,
+            sn.track,
+            sn.state,
+            sn.cov,
+            sn.node_of,
+            sn.target_of,
+            sn.sigma_of,
+            rec,
+            rep,
+        )
+        status[APPLIED] = p
+    status[RESUME] = sn.cpis.shape[0]
 
 
 class FCRun:
@@ -307,47 +329,67 @@ class FCRun:
                 if p < n_periods:
                     self._grow(sn, p)
             return
-        for p in range(n_periods):
-            self._grow(sn, p)
-            self._python_period(sn, rep, block.first_period, p)
+        self._python_periods(sn, rep, block.first_period, n_periods)
 
     def _grow(self, sn: Any, p: int) -> None:
         need = int(self.fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p])
         self.rec = fcm.grow_record(self.rec, need)
 
-    def _python_period(self, sn: Any, rep: Any, first_period: int, p: int) -> None:
-        sc, fc, rec = self.scenario, self.fc, self.rec
-        i = first_period + p
-        ages, vis, var = begin_period(fc, self.prm, sn, rec, first_period, p)
-        n_act = int(fc.counters[0])
-        view = make_view(
-            t=i + 1,
-            cpi=int(sn.cpis[p]),
-            capacity=sc.n_selected,
-            available=rec.available[i].copy(),
-            track_ids=fc.ids[:n_act].copy(),
-            ages=ages,
-            visibility=vis,
-            variances=var,
-            scenario=sc,
-        )
-        sel = selection(self.policy.select(view, self.rng), sc.n_selected, self.name)
-        problem = end_period(fc, self.prm, sn, rec, rep, first_period, p, sel)
-        if problem:
-            what = f"a node outside [0, {sc.n_nodes})" if problem == 1 else "repeated nodes"
-            raise RuntimeError(f"{self.name}.select returned {what}: {sel.tolist()}")
-        if self.observe is not None:
-            n = int(rep.n[0])
-            self.observe(
-                Reports(
+    def _python_periods(self, sn: Any, rep: Any, first_period: int, n_periods: int) -> None:
+        sc, fc = self.scenario, self.fc
+        sel = np.zeros(sc.n_selected, dtype=np.intp)
+        status = np.zeros(4, dtype=np.intp)
+        observed = -1
+        p = 0
+        while p < n_periods:
+            self._grow(sn, p)
+            rec = self.rec
+            status[:] = (n_periods, 0, -1, -1)
+            for ages, vis, var in python_periods(
+                fc, self.prm, sn, rec, rep, first_period, p, sel, status
+            ):
+                if self.observe is not None and status[APPLIED] > observed:
+                    observed = int(status[APPLIED])
+                    self._observe(first_period + observed, rep)
+                i = first_period + int(status[CURRENT])
+                n_act = int(fc.counters[0])
+                view = make_view(
                     t=i + 1,
-                    selected=sel.copy(),
-                    node=rep.node[:n].copy(),
-                    track_id=rep.track_id[:n].copy(),
-                    variance=rep.variance[:n].copy(),
-                    n_tracks=int(rep.n[1]),
+                    cpi=int(sn.cpis[status[CURRENT]]),
+                    capacity=sc.n_selected,
+                    available=rec.available[i].copy(),
+                    track_ids=fc.ids[:n_act].copy(),
+                    ages=ages,
+                    visibility=vis,
+                    variances=var,
+                    scenario=sc,
                 )
+                sel[:] = selection(self.policy.select(view, self.rng), sc.n_selected, self.name)
+            if status[PROBLEM]:
+                what = (
+                    f"a node outside [0, {sc.n_nodes})"
+                    if status[PROBLEM] == 1
+                    else "repeated nodes"
+                )
+                raise RuntimeError(f"{self.name}.select returned {what}: {sel.tolist()}")
+            if self.observe is not None and status[APPLIED] > observed:
+                observed = int(status[APPLIED])
+                self._observe(first_period + observed, rep)
+            p = int(status[RESUME])
+
+    def _observe(self, i: int, rep: Any) -> None:
+        n = int(rep.n[0])
+        assert self.observe is not None
+        self.observe(
+            Reports(
+                t=i + 1,
+                selected=self.rec.selected[i].copy(),
+                node=rep.node[:n].copy(),
+                track_id=rep.track_id[:n].copy(),
+                variance=rep.variance[:n].copy(),
+                n_tracks=int(rep.n[1]),
             )
+        )
 
     def finish(self) -> Any:
         """The record, trimmed; the learned state is written back to the policy object."""
