@@ -63,3 +63,28 @@ def test_multi_step_predict_equals_repeated():
 def test_covariance_matrix_layout():
     full = kalman.covariance_matrix(np.array([[1.0, 2.0, 3.0]]))[0]
     np.testing.assert_array_equal(full, [[1, 0, 2, 0], [0, 1, 0, 2], [2, 0, 3, 0], [0, 2, 0, 3]])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    scale=st.sampled_from([1e-12, 1e-10, 1e-6, 1.0, 1e4]),
+    shape=st.sampled_from([0.5, 2.0, 50.0]),
+    q=st.sampled_from([0.0, 1e-9, 0.05, 10.0]),
+    dt=st.sampled_from([0.01, 1.0, 20.0]),
+    seed=st.integers(0, 2**16),
+)
+def test_covariances_stay_definite_at_the_extremes(scale, shape, q, dt, seed):
+    from crnsim.fusion import make_rule
+    from crnsim.scenario import Scenario
+    from crnsim.simulation import simulate_network, streams
+
+    sc = Scenario(n_cpi=300, variance_scale=scale, variance_shape=shape, process_noise=q, dt=dt,
+                  speed_min=0.0, speed_max=1.0)  # fmt: skip
+    _, h = simulate_network(sc, streams(seed))
+    pp, pv, vv = h.snap_cov[:, 0], h.snap_cov[:, 1], h.snap_cov[:, 2]
+    assert np.all(pp > 0) and np.all(vv > 0)
+    assert np.all(pp * vv - pv * pv > 0)
+    if h.snap_cov.shape[0]:  # information fusion of all of them stays finite
+        group = np.zeros(h.snap_cov.shape[0], dtype=np.intp)
+        p, _v, c = make_rule("information")(group, 1, h.snap_pos, h.snap_vel, h.snap_cov)
+        assert np.all(np.isfinite(p)) and np.all(np.isfinite(c))

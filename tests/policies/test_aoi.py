@@ -343,3 +343,33 @@ def test_incremented_age_reading_adds_one_to_every_age():
     assert AoI(age="incremented").select(view, np.random.default_rng(0)).size == 2
     with pytest.raises(ConfigError, match="age"):
         AoI(age="older").select(view, np.random.default_rng(0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    w=st.integers(1, 7).flatmap(
+        lambda m: st.integers(1, 7).flatmap(
+            lambda j: hnp.arrays(
+                np.float64, (m, j), elements=st.sampled_from([-1.0, 0.0, 0.01, 1.0, 2.5, 7.0])
+            )
+        )
+    )
+)
+def test_hungarian_assignment_is_optimal_like_scipys(w: np.ndarray) -> None:
+    """Ties are common (UNKNOWN entries weigh the same): the assignment may differ from
+    scipy's, its total weight may not."""
+    from scipy.optimize import linear_sum_assignment
+
+    from crnsim.policies.aoi import _assignment
+
+    rows, cols = linear_sum_assignment(w, maximize=True)
+    best = w[rows, cols].sum()
+    if w.shape[0] <= w.shape[1]:
+        col = _assignment(-w)
+        assert len(set(col.tolist())) == w.shape[0]
+        got = w[np.arange(w.shape[0]), col].sum()
+    else:
+        node = _assignment(-w.T.copy())
+        assert len(set(node.tolist())) == w.shape[1]
+        got = w[node, np.arange(w.shape[1])].sum()
+    assert got == pytest.approx(best, abs=1e-9)
