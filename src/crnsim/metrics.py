@@ -14,6 +14,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from crnsim.gospa import gospa_per_period
+from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory
 
 FloatArray = npt.NDArray[np.float64]
@@ -85,9 +87,10 @@ def raw_record(cpi: IntArray, rec: Any) -> RawRecord:
 
 
 def build_tables(
-    raw: RawRecord, truth: TargetHistory
+    raw: RawRecord, truth: TargetHistory, scenario: Scenario | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """The periods, errors, peaks and per-node tables of a run, vectorized."""
+    """The periods, errors, peaks and per-node tables of a run, vectorized (GOSPA with the
+    scenario's cut-off and order; the defaults without one)."""
     u, m = raw.available.shape
     t = np.arange(1, u + 1)
     ids, period = raw.track_id, raw.track_period
@@ -105,6 +108,13 @@ def build_tables(
         mean_error = np.bincount(lperiod, weights=err, minlength=u) / n_live
         under = np.bincount(lperiod, weights=(err < SUMMARY_THRESHOLD).astype(float), minlength=u)
         frac_under = under / n_live
+    sc = scenario if scenario is not None else Scenario()
+    g = np.zeros((u, 4))
+    gospa_per_period(
+        np.ascontiguousarray(raw.cpi, dtype=np.intp), truth.first, truth.last, truth.rows_start,
+        truth.position, np.searchsorted(period, np.arange(u + 1)).astype(np.intp),
+        np.ascontiguousarray(raw.track_pos), float(sc.gospa_cutoff), float(sc.gospa_order), g,
+    )  # fmt: skip
     n_targets = truth.count_per_cpi()[raw.cpi]
     unobservable = truth.count_per_cpi(np.asarray(~truth.visible.any(axis=1)))[raw.cpi]
     periods = pd.DataFrame(
@@ -118,6 +128,10 @@ def build_tables(
             "mean_age": mean_age,
             "mean_error": mean_error,
             "frac_under_5m": frac_under,
+            "gospa": g[:, 0],
+            "gospa_localisation": g[:, 1],
+            "gospa_missed": g[:, 2],
+            "gospa_false": g[:, 3],
             "n_available": raw.available.sum(axis=1).astype(np.int64),
             "n_reports": raw.counts[:, 0].astype(np.int64),
             "n_started": raw.counts[:, 1].astype(np.int64),
@@ -170,7 +184,7 @@ def error_ecdf(errors: pd.DataFrame, thresholds: npt.ArrayLike) -> FloatArray:
 
 
 def summarize(periods: pd.DataFrame, peaks: pd.DataFrame) -> dict[str, float]:
-    """A run's headline numbers."""
+    """A run's headline numbers (``mean_gospa`` is the one to compare policies by)."""
 
     def mean(col: str) -> float:
         v = periods[col].to_numpy(dtype=np.float64)
@@ -183,4 +197,5 @@ def summarize(periods: pd.DataFrame, peaks: pd.DataFrame) -> dict[str, float]:
         "mean_age": mean("mean_age"),
         "mean_peak_age": float(peaks["peak_age"].mean()) if len(peaks) else float("nan"),
         "mean_missed": mean("n_missed"),
+        "mean_gospa": mean("gospa"),
     }

@@ -113,6 +113,14 @@ class Scenario(BaseModel):
     beta: float = Field(1.0, description="β, exploration weight when visibility is unknown.")
     gamma: float = Field(-1.0, description="γ, penalty for a track the node cannot see.")
 
+    # --- what is measured ---------------------------------------------------------------------
+    gospa_cutoff: float = Field(
+        50.0,
+        gt=0.0,
+        description="c, GOSPA cut-off distance (m): the cost of a miss or a false track.",
+    )
+    gospa_order: float = Field(2.0, ge=1.0, description="p, GOSPA order (p = 2: RMS-like).")
+
     # --- time -----------------------------------------------------------------------------
     n_cpi: int = Field(2000, ge=1, description="Number of CPIs n simulated.")
     dt: float = Field(1.0, gt=0.0, description="CPI duration (time unit of speeds).")

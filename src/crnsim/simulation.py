@@ -141,8 +141,8 @@ def prepare(scenario: Scenario, policy: str | Policy) -> tuple[Scenario, Any]:
     return scenario, pol
 
 
-#: Scenario fields that only the fusion center and the policy read; every other field shapes
-#: the policy-independent network (truth, schedule, nodes).
+#: Scenario fields that only the fusion center, the policy and the metrics read; every other
+#: field shapes the policy-independent network (truth, schedule, nodes).
 FC_FIELDS = frozenset(
     {
         "capacity",
@@ -153,6 +153,8 @@ FC_FIELDS = frozenset(
         "age_unit",
         "between_updates",
         "report_variance",
+        "gospa_cutoff",
+        "gospa_order",
     }
 )
 
@@ -301,7 +303,7 @@ def _result(
 ) -> RunResult:
     """The RunResult of a run, from what its fusion center recorded."""
     m = sc.n_nodes
-    periods, errors, peaks, node_table = build_tables(raw, truth)
+    periods, errors, peaks, node_table = build_tables(raw, truth, sc)
     tables = None
     if history is not None:
         assert history.trace is not None
