@@ -1,32 +1,41 @@
 """crnsim benchmarks: one command, everything measured side by side in one process.
 
-    python benchmarks/run.py            # full measurement (about 2–3 minutes on 2 cores)
-    python benchmarks/run.py --quick    # small sizes, few repeats: checks that it works (CI, ~15 s)
+    python benchmarks/run.py            # full measurement (about 3–4 minutes on 2 cores)
+    python benchmarks/run.py --quick    # small sizes, few repeats: checks that it works (CI)
     make bench                          # installs the extra 'bench', then the full run
 
 Measured, in order, and printed as tables; also written to benchmarks/results/latest.json
-(machine, versions, date, commit) — see docs/performance.md for how to read them:
+(machine, versions, date, commit, load average) — see docs/performance.md for how to read
+them:
 
 1. Node tracking, per filter step. The measurements of one default run (15 nodes, ~20
-   targets, 2000 CPIs, seed 0) go through crnsim's engine (numpy and numba), Stone Soup
+   targets, 2000 CPIs, seed 0) go through crnsim's engine, Stone Soup
    (KalmanPredictor/KalmanUpdater, one Track per (node, target)), filterpy (one
    KalmanFilter per track) and a textbook per-object 4×4 numpy filter. Every one must
    reproduce crnsim's node-track estimates to 1e-8. crnsim's time is the whole
    ``simulate_nodes`` call (drawing the measurements included) divided by the filter steps
    (rows of the ``node_tracks`` trace); the per-object filters are timed on the same rows,
    over a prefix of the run when the whole would take too long (said in the output).
-2. A default ``crnsim.simulate`` run (numpy and auto engine), and ``crnsim reproduce``
-   (100 runs per curve, all cores) in a subprocess; the latter is skipped with --quick.
+2. A default ``crnsim.simulate`` run, stage by stage (targets, nodes, fusion center), and
+   ``crnsim reproduce`` (100 runs per curve, all cores) in a subprocess; the latter is
+   skipped with --quick.
 3. Scaling: time per CPI of the network stage (``simulate_network``) as nodes × targets grow
-   from 15 × 20 to 240 × 320 (targets through birth_rate = N̄ · retire_prob), both engines.
+   from 15 × 20 to 240 × 320 (targets through birth_rate = N̄ · retire_prob).
 4. The AoI solver (``crnsim.policies.aoi.solve``): time per decision of every method as M and
    the number of FC tracks J grow, for C = 5 and C = ⌊M/3⌋; the exact ``coverage`` only until
    a decision takes more than a second.
+5. The targets of issue 8: a default run ≤ 15 ms (median over seeds); a run 16× as long
+   ≤ 18× its time; peak memory of long and large runs, each in a fresh subprocess; a trivial
+   Python policy ≤ 2× the built-in round-robin. --quick runs fewer seeds and smaller memory
+   runs, and says so.
 
-Stone Soup and filterpy are optional (``pip install -e '.[bench]'``); when absent their rows
-are skipped with a note. Timings are medians of repeats (time.perf_counter); nothing here
-passes or fails on a time. The command exits 1 only if an estimate or engine disagrees, or if
-``crnsim reproduce`` fails.
+crnsim has one engine (numba-compiled steps); its ``engine=`` argument is accepted for old
+calls but every value runs the same code, so there is no engine column. Stone Soup and
+filterpy are optional (``pip install -e '.[bench]'``); when absent their rows are skipped with
+a note. Timings are medians of repeats (time.perf_counter); nothing here passes or fails on a
+time or a memory size: each target is printed with its goal and "met" or "NOT met". The
+command exits 1 only if an estimate or a result disagrees with what it must equal, or if a
+subprocess (``crnsim reproduce``, a memory run) fails.
 """
 
 from __future__ import annotations
@@ -35,7 +44,6 @@ import argparse
 import bisect
 import datetime as dt_mod
 import importlib.metadata
-import inspect
 import json
 import os
 import platform
@@ -44,6 +52,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -53,20 +62,26 @@ import numpy as np
 
 import crnsim
 from crnsim import kalman
-from crnsim.nodes import simulate_nodes
+from crnsim.nodes import NodeStage, simulate_nodes
 from crnsim.policies import AoI
 from crnsim.policies.aoi import METHODS, solve
+from crnsim.policies.round_robin import RoundRobin
 from crnsim.simulation import run_fusion_center, simulate_network, streams
-
-try:
-    from crnsim import _kernels
-
-    HAVE_NUMBA = bool(_kernels.AVAILABLE)
-except ImportError:  # pragma: no cover - an older crnsim without the kernel
-    HAVE_NUMBA = False
+from crnsim.targets import simulate_targets
 
 ROOT = Path(__file__).resolve().parent.parent
-GOALS = {"stonesoup": 300.0, "filterpy": 30.0, "default_run_s": 0.020, "reproduce_s": 30.0}
+#: Goals: issue 4 (per-step ratios, reproduce) and issue 8 item 6 (the rest).
+GOALS = {
+    "stonesoup": 300.0,
+    "filterpy": 30.0,
+    "reproduce_s": 30.0,
+    "default_run_s": 0.015,
+    "long_run_ratio": 18.0,
+    "long_run_factor": 16,
+    "memory_long_mib": 1024.0,
+    "memory_large_mib": 1536.0,
+    "python_policy_ratio": 2.0,
+}
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -149,16 +164,6 @@ def load_average() -> float | None:
         return round(os.getloadavg()[0], 2)
     except (AttributeError, OSError):
         return None
-
-
-def peak_rss_mib() -> float | None:
-    """Peak resident memory of this process so far (MiB), where the OS reports it."""
-    try:
-        import resource
-    except ImportError:  # pragma: no cover - not POSIX
-        return None
-    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    return kib / (2**20 if sys.platform == "darwin" else 2**10)
 
 
 def print_table(title: str, headers: list[str], rows: list[list[Any]]) -> None:
@@ -355,14 +360,14 @@ def stonesoup_runner(sc: Any) -> Callable[[list], list] | None:
 def bench_tracking(quick: bool, problems: list[str]) -> dict[str, Any]:
     sc = crnsim.Scenario()
     seed = 0
-    truth, hist = simulate_network(sc, streams(seed), trace=True, engine="numpy")
+    truth, hist = simulate_network(sc, streams(seed), trace=True)
     is_update = np.zeros(sc.n_cpi, dtype=bool)
     is_update[hist.update_cpis] = True
     rows, ref = work_rows(hist)
     n_steps = len(rows)
     n_meas = len(hist.trace["measurements"])
     res: dict[str, Any] = {
-        "workload": f"default Scenario, seed {seed}: {sc.n_nodes} nodes, "
+        "workload": f"Scenario(), seed {seed}, {sc.n_nodes} nodes, "
         f"N̄ = {sc.mean_targets:g} targets, {sc.n_cpi} CPIs",
         "filter_steps": n_steps,
         "measurements": n_meas,
@@ -371,30 +376,20 @@ def bench_tracking(quick: bool, problems: list[str]) -> dict[str, Any]:
 
     # crnsim: the whole simulate_nodes call, untraced, from a fresh noise stream each time.
     repeat = 3 if quick else 15
-    engines = ["numpy"] + (["numba"] if HAVE_NUMBA else [])
-    crn: dict[str, Any] = {}
-    outs = {}
-    for engine in engines:
-        outs[engine] = simulate_nodes(sc, truth, is_update, streams(seed)["noise"], engine=engine)
-        t = median_time(
-            lambda rng, e=engine: simulate_nodes(sc, truth, is_update, rng, engine=e),
-            repeat,
-            setup=lambda: streams(seed)["noise"],
-        )
-        crn[engine] = {"run_s": t, "us_per_step": 1e6 * t / n_steps}
-    for engine, out in outs.items():
-        same = all(
-            np.array_equal(getattr(out, a), getattr(hist, a))
-            for a in ("snap_pos", "snap_vel", "snap_cov", "interesting", "retired")
-        )
-        crn[engine]["equals_traced_reference"] = same
-        if not same:
-            problems.append(f"crnsim engine {engine!r} differs from the traced numpy run")
+    out = simulate_nodes(sc, truth, is_update, streams(seed)["noise"])  # also the warm-up
+    t = median_time(
+        lambda rng: simulate_nodes(sc, truth, is_update, rng),
+        repeat,
+        setup=lambda: streams(seed)["noise"],
+    )
+    same = all(
+        np.array_equal(getattr(out, a), getattr(hist, a))
+        for a in ("snap_track", "snap_pos", "snap_vel", "snap_cov", "interesting", "retired")
+    )
+    crn = {"run_s": t, "us_per_step": 1e6 * t / n_steps, "equals_traced_reference": same}
+    if not same:
+        problems.append("an untraced simulate_nodes run differs from the traced one")
     res["crnsim"] = crn
-    if not HAVE_NUMBA:
-        res["crnsim_note"] = "numba not installed: no compiled engine (pip install -e '.[fast]')"
-    default_engine = "numba" if HAVE_NUMBA else "numpy"
-    res["default_engine"] = default_engine
 
     # Per-object filters on the same rows; a prefix of CPIs where the whole takes too long.
     cpis = [r[0] for r in rows]
@@ -429,106 +424,112 @@ def bench_tracking(quick: bool, problems: list[str]) -> dict[str, Any]:
             "us_per_step": 1e6 * t / n,
             "max_abs_diff": err,
             "repeats": rep,
+            "ratio": (1e6 * t / n) / crn["us_per_step"],
         }
-        for engine in engines:
-            base[name][f"ratio_vs_{engine}"] = (1e6 * t / n) / crn[engine]["us_per_step"]
         if err > 1e-8:
             problems.append(f"{name} estimates differ from crnsim's by {err:.2e} (> 1e-8)")
     res["baselines"] = base
     goals = {}
     for name in ("stonesoup", "filterpy"):
         if "skipped" not in base[name]:
-            ratio = base[name][f"ratio_vs_{default_engine}"]
+            ratio = base[name]["ratio"]
             goals[name] = {"goal": GOALS[name], "ratio": ratio, "met": ratio >= GOALS[name]}
     res["goals"] = goals
 
-    table = []
-    ratio_cols = [e for e in engines]
-    for engine in engines:
-        us = crn[engine]["us_per_step"]
-        table.append(
-            [f"crnsim ({engine})", n_steps, fmt(us)]
-            + [f"{us / crn[e]['us_per_step']:.2f}×" for e in ratio_cols]
-            + ["0 (reference)" if engine == "numpy" else "bit-identical"]
-        )
+    table = [
+        [
+            "crnsim",
+            n_steps,
+            fmt(crn["us_per_step"]),
+            "1.00×",
+            "untraced = traced" if same else "untraced ≠ traced",
+        ]
+    ]
     for name, b in base.items():
         if "skipped" in b:
-            table.append([name, None, None, *[None] * len(ratio_cols), b["skipped"]])
+            table.append([name, None, None, None, b["skipped"]])
             continue
         scope = f"{b['steps']} (first {b['cpis']} CPIs)" if b["prefix"] else b["steps"]
         table.append(
-            [name, scope, fmt(b["us_per_step"])]
-            + [f"{b[f'ratio_vs_{e}']:.0f}×" for e in ratio_cols]
-            + [f"{b['max_abs_diff']:.1e}"]
+            [name, scope, fmt(b["us_per_step"]), f"{b['ratio']:.0f}×", f"{b['max_abs_diff']:.1e}"]
         )
     print_table(
-        f"1. Node tracking, {res['workload']}: {n_meas} measurements, {n_steps} filter steps",
-        ["engine", "steps timed", "µs/step", *[f"÷ crnsim {e}" for e in ratio_cols], "max |Δ|"],
+        f"1. Node tracking, per filter step. {res['workload']}:\n"
+        f"   {n_meas} measurements, {n_steps} filter steps",
+        ["tracker", "steps timed", "µs/step", "÷ crnsim", "max |Δ|"],
         table,
     )
     print(
-        "  crnsim's time is the whole simulate_nodes call (drawing all measurements, sorting,\n"
-        "  filters, snapshots, flags) ÷ filter steps (rows of the node_tracks trace); the others\n"
-        "  run only the filters on the same measurements. Stone Soup's state [x, vx, y, vy] is\n"
-        "  mapped to [x, y, vx, vy]; its ConstantVelocity Q is replaced by MODEL.md's q·G·Gᵀ."
+        "  crnsim's time is the whole simulate_nodes call (drawing all measurements,\n"
+        "  filters, snapshots, flags) ÷ filter steps (rows of the node_tracks trace); the\n"
+        "  others run only the filters on the same measurements. Stone Soup's state\n"
+        "  [x, vx, y, vy] is mapped to [x, y, vx, vy]; its ConstantVelocity Q is replaced\n"
+        "  by MODEL.md's q·G·Gᵀ."
     )
     for name in ("stonesoup", "filterpy"):
         if name not in goals:
             print(f"  goal ≥ {GOALS[name]:.0f}× {name}: not measured ({name} not installed)")
     for name, g in goals.items():
         verdict = "met" if g["met"] else "NOT met"
-        print(
-            f"  goal ≥ {g['goal']:.0f}× {name} (crnsim default engine, {default_engine}): "
-            f"{g['ratio']:.0f}×, {verdict}"
-        )
+        print(f"  goal ≥ {g['goal']:.0f}× {name}: {g['ratio']:.0f}×, {verdict}")
     return res
 
 
-# --- 2. a default run, and crnsim reproduce -------------------------------------------------
-def bench_default_run(quick: bool) -> dict[str, Any]:
+# --- 2. a default run, stage by stage, and crnsim reproduce --------------------------------
+def consume(stage: NodeStage) -> None:
+    """Run the node stage block by block, keeping nothing (as a run consumes it)."""
+    for _ in stage:
+        pass
+
+
+def bench_default_run(quick: bool, problems: list[str]) -> dict[str, Any]:
     sc = crnsim.Scenario()
     repeat = 3 if quick else 15
-    res: dict[str, Any] = {}
-    for engine in ("numpy", "auto"):
-        crnsim.simulate(sc, seed=0, engine=engine)  # warm-up
-        res[f"simulate_{engine}_s"] = median_time(
-            lambda e=engine: crnsim.simulate(sc, seed=0, engine=e), repeat
-        )
-    res["auto_engine"] = "numba" if HAVE_NUMBA else "numpy"
-    res["network_stage_auto_s"] = median_time(lambda: simulate_network(sc, streams(0)), repeat)
-    res["network_stage_numpy_s"] = median_time(
-        lambda: simulate_network(sc, streams(0), engine="numpy"), repeat
+    res: dict[str, Any] = {"seed": 0, "repeats": repeat}
+    run = crnsim.simulate(sc, "aoi", seed=0)  # warm-up
+    res["simulate_s"] = median_time(lambda: crnsim.simulate(sc, "aoi", seed=0), repeat)
+    res["targets_s"] = median_time(lambda: simulate_targets(sc, streams(0)["scene"]), repeat)
+    rng = streams(0)
+    truth = simulate_targets(sc, rng["scene"])
+    is_update = rng["schedule"].random(sc.n_cpi) < sc.update_prob
+    res["nodes_s"] = median_time(
+        lambda r: consume(NodeStage(sc, truth, is_update, r)),
+        repeat,
+        setup=lambda: streams(0)["noise"],
     )
+    res["network_stage_s"] = median_time(lambda: simulate_network(sc, streams(0)), repeat)
     truth, hist = simulate_network(sc, streams(0))
-    fc_engines = (
-        ("numpy", "auto")
-        if "engine" in inspect.signature(run_fusion_center).parameters
-        else (None,)
+    whole = run_fusion_center(sc, truth, hist, AoI(), streams(0)["policy"])  # warm-up
+    res["fc_stage_s"] = median_time(
+        lambda r: run_fusion_center(sc, truth, hist, AoI(), r),
+        repeat,
+        setup=lambda: streams(0)["policy"],
     )
-    for engine in fc_engines:
-        kw = {} if engine is None else {"engine": engine}
-        run_fusion_center(sc, truth, hist, AoI(), streams(0)["policy"], **kw)  # warm-up
-        res[f"fc_stage_{engine or 'auto'}_s"] = median_time(
-            lambda rng, kw=kw: run_fusion_center(sc, truth, hist, AoI(), rng, **kw),
-            repeat,
-            setup=lambda: streams(0)["policy"],
-        )
-    res["goal_s"] = GOALS["default_run_s"]
-    res["goal_met"] = res["simulate_auto_s"] <= GOALS["default_run_s"]
+    # The FC over the joined history must give the very run simulate gave, block by block.
+    same = all(
+        getattr(run, name).equals(getattr(whole, name))
+        for name in ("periods", "errors", "peaks", "nodes")
+    )
+    res["fc_stage_equals_simulate"] = same
+    if not same:
+        problems.append("run_fusion_center over the joined network differs from simulate")
     rows = [
-        ["simulate, engine numpy", fmt(1e3 * res["simulate_numpy_s"], 1)],
-        [f"simulate, engine auto ({res['auto_engine']})", fmt(1e3 * res["simulate_auto_s"], 1)],
-        ["  network stage (auto)", fmt(1e3 * res["network_stage_auto_s"], 1)],
-        ["  network stage (numpy)", fmt(1e3 * res["network_stage_numpy_s"], 1)],
-        ["  fusion center + AoI policy (auto)", fmt(1e3 * res["fc_stage_auto_s"], 1)],
+        ["crnsim.simulate(Scenario(), 'aoi', seed=0)", fmt(1e3 * res["simulate_s"], 1)],
+        ["  targets (simulate_targets)", fmt(1e3 * res["targets_s"], 1)],
+        ["  nodes (NodeStage, block by block)", fmt(1e3 * res["nodes_s"], 1)],
+        ["  network stage joined (simulate_network)", fmt(1e3 * res["network_stage_s"], 1)],
+        ["  fusion center + AoI + tables (run_fusion_center)", fmt(1e3 * res["fc_stage_s"], 1)],
     ]
-    if "fc_stage_numpy_s" in res:
-        rows.append(["  fusion center + AoI policy (numpy)", fmt(1e3 * res["fc_stage_numpy_s"], 1)])
-    print_table("2. A default run (15 nodes, C = 5, AoI, 2000 CPIs, seed 0)", ["", "ms"], rows)
-    verdict = "met" if res["goal_met"] else "NOT met"
+    print_table(
+        f"2. A default run (15 nodes, C = 5, AoI, 2000 CPIs, seed 0), median of {repeat}",
+        ["", "ms"],
+        rows,
+    )
     print(
-        f"  goal ≤ {1e3 * GOALS['default_run_s']:.0f} ms on one core (one process, "
-        f"single-threaded): {1e3 * res['simulate_auto_s']:.1f} ms, {verdict}"
+        "  Each stage is timed alone, from its own fresh stream; simulate interleaves\n"
+        "  them block by block. run_fusion_center's tables equal simulate's: "
+        + ("yes" if same else "NO")
+        + ".\n  The goal (≤ 15 ms) is judged in section 5, over several seeds."
     )
     return res
 
@@ -556,8 +557,8 @@ def bench_reproduce(quick: bool, problems: list[str]) -> dict[str, Any]:
     workers = f" on {res['workers']} workers" if found else ""
     verdict = "met" if res["goal_met"] else "NOT met"
     print(
-        f"\n   crnsim reproduce (100 runs per curve{workers}): {wall:.1f} s wall in a "
-        f"subprocess{inner}; goal < {GOALS['reproduce_s']:.0f} s: {verdict}"
+        f"\n   crnsim reproduce (100 runs per curve{workers}): {wall:.1f} s wall in a\n"
+        f"   subprocess{inner}; goal < {GOALS['reproduce_s']:.0f} s: {verdict}"
     )
     return res
 
@@ -568,52 +569,41 @@ def bench_scaling(quick: bool) -> dict[str, Any]:
     if quick:
         sizes = sizes[:2]
     n_cpi = 500 if quick else 1000
-    engines = ["numpy"] + (["numba"] if HAVE_NUMBA else [])
     retire = crnsim.Scenario().retire_prob
     out = []
     for m, n_targets in sizes:
         sc = crnsim.Scenario(n_nodes=m, birth_rate=n_targets * retire, n_cpi=n_cpi)
         repeat = 2 if quick else (5 if m <= 60 else 2)
-        row: dict[str, Any] = {"nodes": m, "targets": n_targets, "n_cpi": n_cpi}
-        for engine in engines:
-            _, hist = simulate_network(sc, streams(1), engine=engine)  # warm-up
-            t = median_time(
-                lambda s=sc, e=engine: simulate_network(s, streams(1), engine=e), repeat
-            )
-            steps = int((hist.retired - hist.started).sum())
-            begun = int((sc.n_cpi - 1 - hist.started).sum())
-            row.update(
-                {
-                    "filter_steps": steps,
-                    "steps_per_cpi": steps / n_cpi,
-                    "begun_over_held": begun / steps,
-                    f"{engine}_ms_per_cpi": 1e3 * t / n_cpi,
-                    f"{engine}_us_per_step": 1e6 * t / steps,
-                }
-            )
-        row["peak_rss_mib"] = peak_rss_mib()
-        out.append(row)
+        _, hist = simulate_network(sc, streams(1))  # warm-up
+        t = median_time(lambda s=sc: simulate_network(s, streams(1)), repeat)
+        steps = int((hist.retired - hist.started).sum())
+        out.append(
+            {
+                "nodes": m,
+                "targets": n_targets,
+                "n_cpi": n_cpi,
+                "repeats": repeat,
+                "filter_steps": steps,
+                "steps_per_cpi": steps / n_cpi,
+                "ms_per_cpi": 1e3 * t / n_cpi,
+                "us_per_step": 1e6 * t / steps,
+            }
+        )
     table = [
         [
             f"{r['nodes']} × {r['targets']}",
             f"{r['steps_per_cpi']:.0f}",
-            *[fmt(r[f"{e}_ms_per_cpi"]) for e in engines],
-            *[fmt(r[f"{e}_us_per_step"]) for e in engines],
-            None if r["peak_rss_mib"] is None else f"{r['peak_rss_mib']:.0f}",
+            fmt(r["ms_per_cpi"]),
+            fmt(r["us_per_step"]),
         ]
         for r in out
     ]
     print_table(
-        f"3. Network stage (truth + schedule + nodes), {n_cpi} CPIs, seed 1",
-        [
-            "nodes × targets",
-            "steps/CPI",
-            *[f"ms/CPI {e}" for e in engines],
-            *[f"µs/step {e}" for e in engines],
-            "peak RSS MiB",
-        ],
+        f"3. Network stage (truth + schedule + nodes, joined), {n_cpi} CPIs, seed 1",
+        ["nodes × targets", "steps/CPI", "ms/CPI", "µs/step"],
         table,
     )
+    print("  Memory of large runs: section 5 (each in a fresh process).")
     return {"n_cpi": n_cpi, "rows": out}
 
 
@@ -685,14 +675,338 @@ def bench_aoi(quick: bool) -> dict[str, Any]:
             table,
         )
     print(
-        "  W: ~20 % Δ/σ, ~70 % γ = −1, ~10 % β = 1, rows × α̃; exact coverage stops growing once\n"
-        "  a decision takes > 1 s (blank: not run)."
+        "  W: ~20 % Δ/σ, ~70 % γ = −1, ~10 % β = 1, rows × α̃; exact coverage stops\n"
+        "  growing once a decision takes > 1 s (blank: not run)."
     )
     return {
         "weights": "20% Δ/σ (Δ~U{1..20}, σ~InvGamma(2,1)), 70% γ=-1, 10% β=1; rows × α̃ "
         "(half available, else α=0.01)",
         "rows": rows,
     }
+
+
+# --- 5. the targets of issue 8 ---------------------------------------------------------------
+class FirstAvailable:
+    """Issue 8's trivial Python policy: the first C available nodes (lowest index first),
+    filled up with the lowest-index unavailable ones."""
+
+    name = "first-available"
+
+    def select(self, view: Any, rng: np.random.Generator) -> np.ndarray:
+        return np.argsort(~view.available, kind="stable")[: view.capacity]
+
+
+class PythonRoundRobin(RoundRobin):
+    """crnsim's round-robin, unchanged. Only the exact built-in classes run compiled, so this
+    subclass runs through the Python driver: its run must equal the built-in's."""
+
+
+def timed(fn: Callable[[], Any], repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of this process (all threads) over ``repeat``."""
+    wall, cpu = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def over_seeds(sc: Any, policy: Callable[[], Any], seeds: list[int], repeat: int):
+    """Per seed, the median (wall, CPU) of ``repeat`` runs of ``simulate(sc, policy(), s)``."""
+    return {s: timed(lambda s=s: crnsim.simulate(sc, policy(), seed=s), repeat) for s in seeds}
+
+
+def median_of(times: dict[int, tuple[float, float]], seeds: list[int] | None = None):
+    keys = list(times) if seeds is None else seeds
+    return (
+        statistics.median(times[s][0] for s in keys),
+        statistics.median(times[s][1] for s in keys),
+    )
+
+
+def stage_times(sc: Any, seed: int, repeat: int) -> dict[str, float]:
+    """Median wall and CPU time of a run's targets, of its node stage (consumed block by
+    block) and of the whole ``simulate``; what is left (FC, policy, tables) is the
+    difference."""
+    rng = streams(seed)
+    truth = simulate_targets(sc, rng["scene"])
+    is_update = rng["schedule"].random(sc.n_cpi) < sc.update_prob
+    fns = {
+        "targets": lambda: simulate_targets(sc, streams(seed)["scene"]),
+        "nodes": lambda: consume(NodeStage(sc, truth, is_update, streams(seed)["noise"])),
+        "simulate": lambda: crnsim.simulate(sc, "aoi", seed=seed),
+    }
+    out: dict[str, float] = {}
+    for name, fn in fns.items():
+        out[f"{name}_s"], out[f"{name}_cpu_s"] = timed(fn, repeat)
+    for kind in ("_s", "_cpu_s"):
+        out[f"rest{kind}"] = out[f"simulate{kind}"] - out[f"targets{kind}"] - out[f"nodes{kind}"]
+    return out
+
+
+#: Run in a fresh interpreter: import, warm up with a default run, then the measured run.
+#: Peak RSS is the kernel's high-water mark of this process's own memory (VmHWM, Linux) and
+#: ru_maxrss. On Linux a child's ru_maxrss starts at its parent's RSS at the fork (the
+#: counter survives exec), so where VmHWM exists it is the number judged.
+MEMORY_SCRIPT = """
+import json, resource, sys, time
+def peak():
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    maxrss = kib / (2**20 if sys.platform == "darwin" else 2**10)
+    try:
+        with open("/proc/self/status") as f:
+            hwm = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:")) / 2**10
+    except (OSError, StopIteration):
+        hwm = None
+    return {"hwm": hwm, "maxrss": maxrss, "peak": maxrss if hwm is None else hwm}
+def reset_peak():  # Linux ≥ 4.0: VmHWM := current RSS
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+import crnsim
+after_import = peak()
+t0 = time.perf_counter()
+crnsim.simulate(crnsim.Scenario(), "aoi", seed=0)
+warmup = time.perf_counter() - t0
+after_warmup = peak()
+sc = crnsim.Scenario(**json.loads(sys.argv[1]))
+reset = after_warmup["hwm"] is not None and reset_peak()
+t0 = time.perf_counter()
+run = crnsim.simulate(sc, "aoi", seed=0)
+wall = time.perf_counter() - t0
+end = peak()
+peak_mib = max(end["peak"], after_warmup["peak"])
+print(json.dumps({"after_import_mib": after_import["peak"],
+                  "after_warmup_mib": after_warmup["peak"], "peak_mib": peak_mib,
+                  "run_peak_mib": end["hwm"] if reset else None,
+                  "measure": "ru_maxrss" if end["hwm"] is None else "VmHWM",
+                  "ru_maxrss_mib": end["maxrss"], "warmup_s": warmup, "run_s": wall,
+                  "periods": len(run.periods), "error_rows": len(run.errors)}))
+"""
+
+
+def memory_run(fields: dict[str, Any]) -> dict[str, Any]:
+    """Peak RSS of a fresh process that imports crnsim, warms up, and runs ``fields``."""
+    proc = subprocess.run(
+        [sys.executable, "-c", MEMORY_SCRIPT, json.dumps(fields)],
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode != 0 or not proc.stdout.strip():
+        return {"error": proc.stderr[-2000:], "returncode": proc.returncode}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def expected_first_available(available: list[int], capacity: int, m: int) -> list[int]:
+    others = [k for k in range(m) if k not in set(available)]
+    return sorted((list(available) + others)[:capacity])
+
+
+def bench_targets(quick: bool, problems: list[str]) -> dict[str, Any]:
+    sc = crnsim.Scenario()
+    retire = sc.retire_prob
+    seeds = list(range(3 if quick else 10))
+    long_seeds = seeds[: 2 if quick else 5]
+    repeat = 1 if quick else 3
+    factor = int(GOALS["long_run_factor"])
+    long_sc = sc.replace(n_cpi=factor * sc.n_cpi)
+    res: dict[str, Any] = {"seeds": seeds, "long_run_seeds": long_seeds, "repeats": repeat}
+
+    # (a) a default run, and (b) one 16× as long: per seed the median of `repeat` runs.
+    crnsim.simulate(sc, "aoi", seed=0)  # warm-up
+    default = over_seeds(sc, lambda: "aoi", seeds, repeat)
+    crnsim.simulate(long_sc, "aoi", seed=0)  # warm-up
+    long = over_seeds(long_sc, lambda: "aoi", long_seeds, max(1, repeat - 1))
+    d_wall, d_cpu = median_of(default)
+    ratio = median_of(long)[0] / median_of(default, long_seeds)[0]
+    cpu_ratio = median_of(long)[1] / median_of(default, long_seeds)[1]
+    res["default_run"] = {
+        "per_seed_wall_s": {s: w for s, (w, _) in default.items()},
+        "wall_s": d_wall,
+        "cpu_s": d_cpu,
+        "goal_s": GOALS["default_run_s"],
+        "met": d_wall <= GOALS["default_run_s"],
+    }
+    res["long_run"] = {
+        "n_cpi": long_sc.n_cpi,
+        "per_seed_wall_s": {s: w for s, (w, _) in long.items()},
+        "wall_s": median_of(long)[0],
+        "cpu_s": median_of(long)[1],
+        "ratio": ratio,
+        "cpu_ratio": cpu_ratio,
+        "goal_ratio": GOALS["long_run_ratio"],
+        "met": ratio <= GOALS["long_run_ratio"],
+    }
+    stages = {
+        "default": stage_times(sc, 0, 3 if quick else 9),
+        "long": stage_times(long_sc, 0, 1 if quick else 3),
+    }
+    res["stages_seed0"] = stages
+
+    # (c) peak memory, each in a fresh subprocess.
+    mem_cases = {
+        "long": (
+            {"n_cpi": 8_000 if quick else 80_000},
+            GOALS["memory_long_mib"],
+            "80,000",
+        ),
+        "large": (
+            {"n_nodes": 240, "birth_rate": 320 * retire, "n_cpi": 500 if quick else 2_000},
+            GOALS["memory_large_mib"],
+            "2,000",
+        ),
+    }
+    memory: dict[str, Any] = {}
+    for name, (fields, goal, full_cpis) in mem_cases.items():
+        got = memory_run(fields)
+        got.update({"scenario": fields, "goal_mib": goal, "reduced": quick})
+        if "error" in got:
+            problems.append(f"the {name} memory run failed (exit {got['returncode']})")
+        else:
+            got["met"] = None if quick else got["peak_mib"] <= goal
+        got["full_cpis"] = full_cpis
+        memory[name] = got
+    res["memory"] = memory
+
+    # (d) a trivial Python policy against the built-in round-robin, same scenario and seeds.
+    for make in (lambda: "round-robin", FirstAvailable, PythonRoundRobin):
+        crnsim.simulate(sc, make(), seed=0)  # warm-up
+    builtin = over_seeds(sc, lambda: "round-robin", seeds, repeat)
+    trivial = over_seeds(sc, FirstAvailable, seeds, repeat)
+    py_rr = over_seeds(sc, PythonRoundRobin, seeds, repeat)
+    rr_wall = median_of(builtin)[0]
+    res["python_policy"] = {
+        "round_robin_s": rr_wall,
+        "first_available_s": median_of(trivial)[0],
+        "python_round_robin_s": median_of(py_rr)[0],
+        "ratio": median_of(trivial)[0] / rr_wall,
+        "python_round_robin_ratio": median_of(py_rr)[0] / rr_wall,
+        "goal_ratio": GOALS["python_policy_ratio"],
+    }
+    res["python_policy"]["met"] = res["python_policy"]["ratio"] <= GOALS["python_policy_ratio"]
+    # The Python-driven round-robin must be the built-in's run, and the trivial policy must
+    # have selected what it says.
+    a, b = (
+        crnsim.simulate(sc, "round-robin", seed=0),
+        crnsim.simulate(sc, PythonRoundRobin(), seed=0),
+    )
+    same = all(getattr(a, n).equals(getattr(b, n)) for n in ("periods", "errors", "peaks"))
+    res["python_policy"]["python_round_robin_equals_builtin"] = same
+    if not same:
+        problems.append("round-robin run through the Python driver differs from the built-in")
+    fa = crnsim.simulate(sc, FirstAvailable(), seed=0).periods
+    wrong = sum(
+        sorted(sel) != expected_first_available(av, sc.n_selected, sc.n_nodes)
+        for sel, av in zip(fa["selected"], fa["available"], strict=True)
+    )
+    res["python_policy"]["first_available_wrong_periods"] = int(wrong)
+    if wrong:
+        problems.append(f"FirstAvailable's selection is not what it returns in {wrong} periods")
+
+    print_report_targets(quick, res, stages)
+    return res
+
+
+def verdict(met: bool | None) -> str:
+    return "not judged" if met is None else ("met" if met else "NOT met")
+
+
+def print_report_targets(quick: bool, res: dict[str, Any], stages: dict[str, Any]) -> None:
+    d, lg, pp, mem = res["default_run"], res["long_run"], res["python_policy"], res["memory"]
+    n, nl = len(res["seeds"]), len(res["long_run_seeds"])
+    factor = int(GOALS["long_run_factor"])
+    rows = [
+        [
+            "default run, 2000 CPIs",
+            f"≤ {1e3 * d['goal_s']:.0f} ms",
+            f"{1e3 * d['wall_s']:.1f} ms",
+            verdict(d["met"]),
+        ],
+        [
+            f"{factor}× as long ({lg['n_cpi']} CPIs)",
+            f"≤ {lg['goal_ratio']:.0f}×",
+            f"{lg['ratio']:.1f}×",
+            verdict(lg["met"]),
+        ],
+    ]
+    for name, label in (("long", "memory, {} CPIs"), ("large", "memory, 240×320, {} CPIs")):
+        m = mem[name]
+        cpis = m["scenario"]["n_cpi"]
+        if "error" in m:
+            rows.append([label.format(cpis), f"≤ {m['goal_mib']:.0f} MiB", "failed", "-"])
+            continue
+        rows.append(
+            [
+                label.format(f"{cpis:,}"),
+                f"≤ {m['goal_mib']:.0f} MiB",
+                f"{m['peak_mib']:.0f} MiB",
+                verdict(m["met"]),
+            ]
+        )
+    rows.append(
+        [
+            "Python policy ÷ round-robin",
+            f"≤ {pp['goal_ratio']:.0f}×",
+            f"{pp['ratio']:.2f}×",
+            verdict(pp["met"]),
+        ]
+    )
+    print_table(
+        "5. Targets of issue 8 (item 6)" + (" — reduced with --quick" if quick else ""),
+        ["target", "goal", "measured", ""],
+        rows,
+    )
+    print(
+        f"  crnsim.simulate(sc, policy, seed=s), AoI unless said. Wall time: median over\n"
+        f"  seeds 0…{n - 1} ({nl} for the long run) of each seed's median of "
+        f"{res['repeats']}, after a\n  warm-up; one process, single-threaded. CPU time: "
+        f"default run {1e3 * d['cpu_s']:.1f} ms, {factor}× run\n  {1e3 * lg['cpu_s']:.0f} ms "
+        f"({1e3 * lg['wall_s']:.0f} ms wall), a ratio of {lg['cpu_ratio']:.1f}× in CPU time."
+    )
+    sd, sl = stages["default"], stages["long"]
+    print(f"  Seed 0 by stage, {lg['n_cpi'] // factor} → {lg['n_cpi']} CPIs (CPU ms, median):")
+    for k, label in (
+        ("targets_cpu_s", "targets"),
+        ("nodes_cpu_s", "nodes (NodeStage)"),
+        ("rest_cpu_s", "the rest: FC, policy, tables"),
+        ("simulate_cpu_s", "simulate"),
+    ):
+        grow = f" ({sl[k] / sd[k]:.1f}×)" if sd[k] > 0 else ""
+        print(f"    {label:<30} {1e3 * sd[k]:7.1f} → {1e3 * sl[k]:7.1f}{grow}")
+    print("    (the rest is simulate − targets − nodes)")
+    for name in ("long", "large"):
+        m = mem[name]
+        if "error" in m:
+            continue
+        during = "" if m["run_peak_mib"] is None else f" ({m['run_peak_mib']:.0f} during the run)"
+        print(
+            f"  memory, {name}: a fresh process; {m['measure']} {m['after_import_mib']:.0f} MiB "
+            f"after import,\n    {m['after_warmup_mib']:.0f} after a warm-up default run "
+            f"({m['warmup_s']:.1f} s), peak {m['peak_mib']:.0f}{during};\n"
+            f"    the run took {m['run_s']:.1f} s."
+        )
+        if m["warmup_s"] > 2.0:
+            print(
+                "    (a slow warm-up means the numba cache was cold and the steps were compiled\n"
+                "    in this process: the peak then includes the compiler's memory)"
+            )
+    if quick:
+        print(
+            "  --quick: memory runs at 8,000 CPIs (not 80,000) and 240×320 for 500 CPIs (not\n"
+            f"  2,000), so not judged; {n} seeds, {res['repeats']} run each."
+        )
+    print(
+        f"  Python policy: FirstAvailable {1e3 * pp['first_available_s']:.1f} ms, built-in "
+        f"round-robin {1e3 * pp['round_robin_s']:.1f} ms;\n"
+        f"    round-robin driven from Python {1e3 * pp['python_round_robin_s']:.1f} ms "
+        f"({pp['python_round_robin_ratio']:.2f}×),\n    its run "
+        + ("equal to" if pp["python_round_robin_equals_builtin"] else "DIFFERENT from")
+        + " the built-in's."
+    )
 
 
 # --- main -----------------------------------------------------------------------------------
@@ -708,24 +1022,26 @@ def main() -> None:
     v = info["versions"]
     print(
         f"crnsim {v['crnsim']} benchmarks{' (--quick)' if args.quick else ''}, {info['date']}\n"
-        f"  {info['cpu']}, {info['cores']} cores, {info['memory']}; python {v['python']}, "
-        f"numpy {v['numpy']}, numba {v['numba']}, stonesoup {v['stonesoup']}, "
-        f"filterpy {v['filterpy']}; commit {info['commit']}; "
-        f"load average {info['load_average_1min_at_start']}"
+        f"  {info['cpu']}, {info['cores']} cores, {info['memory']}; commit {info['commit']}\n"
+        f"  python {v['python']}, numpy {v['numpy']}, numba {v['numba']}, "
+        f"stonesoup {v['stonesoup']}, filterpy {v['filterpy']}\n"
+        f"  1-minute load average at the start: {info['load_average_1min_at_start']}"
     )
     problems: list[str] = []
     report: dict[str, Any] = {"machine": info, "quick": args.quick}
     sections = {
         "tracking": lambda: bench_tracking(args.quick, problems),
-        "default_run": lambda: bench_default_run(args.quick),
+        "default_run": lambda: bench_default_run(args.quick, problems),
         "reproduce": lambda: bench_reproduce(args.quick, problems),
         "scaling": lambda: bench_scaling(args.quick),
         "aoi_solver": lambda: bench_aoi(args.quick),
+        "targets": lambda: bench_targets(args.quick, problems),
     }
     busy = []
     for name, run in sections.items():
-        before = load_average()
+        before, t0 = load_average(), time.perf_counter()
         report[name] = run()
+        report[name]["section_s"] = time.perf_counter() - t0
         report[name]["load_average_1min"] = [before, load_average()]
         if max(before or 0.0, report[name]["load_average_1min"][1] or 0.0) > 1.5:
             busy.append(name)
@@ -737,7 +1053,7 @@ def main() -> None:
             "those timings include other processes' load"
         )
         report["note"] = note
-        print(f"\nnote: {note}")
+        print("\n" + textwrap.fill(f"note: {note}", 80, subsequent_indent="  "))
     report["problems"] = problems
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
