@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 import crnsim
 from crnsim.errors import ConfigError
 from crnsim.nodes import simulate_nodes
-from crnsim.policies import AoI
+from crnsim.policies import UCB, AoI, Full, Random, RoundRobin
 from crnsim.simulation import simulate_group, streams
 from crnsim.targets import simulate_targets
 
@@ -190,3 +190,25 @@ def test_a_numba_that_cannot_be_imported_is_one_line_and_a_fallback(tmp_path):
     lines = [line for line in err.splitlines() if "numba" in line.lower()]
     assert len(lines) == 1 and "could not be imported" in lines[0], err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("make", [AoI, lambda: AoI(method="hungarian"), lambda: UCB(c=2.0),
+                                  Random, RoundRobin, Full])  # fmt: skip
+def test_an_episode_stepped_from_outside_reproduces_simulate(make):
+    from crnsim.engine.episode import Episode
+
+    sc = crnsim.Scenario(n_cpi=500)
+    ref = crnsim.simulate(sc, make(), seed=8)
+    pol, rng = make(), streams(8)["policy"]
+    if hasattr(pol, "reset"):
+        pol.reset()
+    ep = Episode(sc.replace(capacity=15) if isinstance(pol, Full) else sc, 8)
+    view = ep.reset()
+    while view is not None:
+        view = ep.step(pol.select(view, rng))
+        if hasattr(pol, "observe"):
+            pol.observe(ep.reports())
+    res = ep.result()
+    assert res.periods.equals(ref.periods) and res.errors.equals(ref.errors)
+    with pytest.raises(RuntimeError, match="last period"):
+        ep.step([0])

@@ -15,6 +15,7 @@ by the live tracks and the record of what was measured.
 from __future__ import annotations
 
 from collections import namedtuple
+from collections.abc import Generator
 from enum import IntEnum
 from typing import Any
 
@@ -26,7 +27,7 @@ from crnsim.engine.jit import njit
 from crnsim.nodes import NodeBlock, NodeTracks
 from crnsim.policies import aoi, full, random, round_robin, ucb
 from crnsim.policies.aoi import AoI
-from crnsim.policies.base import Reports, make_view
+from crnsim.policies.base import Reports, View, make_view
 from crnsim.policies.full import Full
 from crnsim.policies.random import Random
 from crnsim.policies.round_robin import RoundRobin
@@ -308,35 +309,53 @@ class FCRun:
             n_periods, sc.n_selected, sc.n_nodes, min(n_periods, 1 << 14) * per_period
         )
         self.observe = getattr(policy, "observe", None)
+        self.last_reports: Reports | None = None
 
     def advance(self, block: NodeBlock) -> None:
         """Run the update periods of one block of the node stage."""
+        if self.kernel is None:
+            views = self.views(block)
+            try:
+                view = next(views)
+                while True:
+                    view = views.send(self.policy.select(view, self.rng))
+            except StopIteration:
+                return
         sn = snapshots(block, self.tracks)
         n_periods = block.update_cpis.size
         if n_periods == 0:
             return
-        width = int(np.diff(block.snapshot_offsets).max())
-        rep = fcm.new_reports(width)
-        if self.kernel is not None:
-            pk = self.kernel
-            if pk.code == Code.RANDOM:  # the same draws, in the same order, as Random.select
-                pk = self.kernel = pk._replace(
-                    uniforms=self.rng.random((n_periods, self.scenario.n_nodes))
-                )
-            p = 0
-            while p < n_periods:
-                p = run_periods(self.fc, self.prm, sn, self.rec, rep, pk, block.first_period, p)
-                if p < n_periods:
-                    self._grow(sn, p)
-            return
-        self._python_periods(sn, rep, block.first_period, n_periods)
+        rep = fcm.new_reports(int(np.diff(block.snapshot_offsets).max()))
+        pk = self.kernel
+        if pk.code == Code.RANDOM:  # the same draws, in the same order, as Random.select
+            pk = self.kernel = pk._replace(
+                uniforms=self.rng.random((n_periods, self.scenario.n_nodes))
+            )
+        p = 0
+        while p < n_periods:
+            p = run_periods(self.fc, self.prm, sn, self.rec, rep, pk, block.first_period, p)
+            if p < n_periods:
+                self._grow(sn, p)
 
     def _grow(self, sn: Any, p: int) -> None:
         need = int(self.fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p])
         self.rec = fcm.grow_record(self.rec, need)
 
-    def _python_periods(self, sn: Any, rep: Any, first_period: int, n_periods: int) -> None:
+    def views(self, block: NodeBlock) -> Generator[View, Any, None]:
+        """The block's update periods driven from outside: yields each period's View, and
+        takes the selection back through ``send``.
+
+        The FC steps run compiled (:func:`python_periods`); the policy's ``observe``, if it
+        has one, is called after each period. This is how a Python policy runs, and how an
+        environment steps (:mod:`crnsim.envs`).
+        """
         sc, fc = self.scenario, self.fc
+        sn = snapshots(block, self.tracks)
+        n_periods = block.update_cpis.size
+        if n_periods == 0:
+            return
+        rep = fcm.new_reports(int(np.diff(block.snapshot_offsets).max()))
+        first_period = block.first_period
         sel = np.zeros(sc.n_selected, dtype=np.intp)
         status = np.zeros(4, dtype=np.intp)
         observed = -1
@@ -348,7 +367,7 @@ class FCRun:
             for ages, vis, var in python_periods(
                 fc, self.prm, sn, rec, rep, first_period, p, sel, status
             ):
-                if self.observe is not None and status[APPLIED] > observed:
+                if status[APPLIED] > observed:
                     observed = int(status[APPLIED])
                     self._observe(first_period + observed, rep)
                 i = first_period + int(status[CURRENT])
@@ -364,7 +383,8 @@ class FCRun:
                     variances=var,
                     scenario=sc,
                 )
-                sel[:] = selection(self.policy.select(view, self.rng), sc.n_selected, self.name)
+                answer = yield view
+                sel[:] = selection(answer, sc.n_selected, self.name)
             if status[PROBLEM]:
                 what = (
                     f"a node outside [0, {sc.n_nodes})"
@@ -372,24 +392,24 @@ class FCRun:
                     else "repeated nodes"
                 )
                 raise RuntimeError(f"{self.name}.select returned {what}: {sel.tolist()}")
-            if self.observe is not None and status[APPLIED] > observed:
+            if status[APPLIED] > observed:
                 observed = int(status[APPLIED])
                 self._observe(first_period + observed, rep)
             p = int(status[RESUME])
 
     def _observe(self, i: int, rep: Any) -> None:
+        """Keep period ``i``'s reports (``last_reports``) and pass them to ``observe``."""
         n = int(rep.n[0])
-        assert self.observe is not None
-        self.observe(
-            Reports(
-                t=i + 1,
-                selected=self.rec.selected[i].copy(),
-                node=rep.node[:n].copy(),
-                track_id=rep.track_id[:n].copy(),
-                variance=rep.variance[:n].copy(),
-                n_tracks=int(rep.n[1]),
-            )
+        self.last_reports = Reports(
+            t=i + 1,
+            selected=self.rec.selected[i].copy(),
+            node=rep.node[:n].copy(),
+            track_id=rep.track_id[:n].copy(),
+            variance=rep.variance[:n].copy(),
+            n_tracks=int(rep.n[1]),
         )
+        if self.observe is not None:
+            self.observe(self.last_reports)
 
     def finish(self) -> Any:
         """The record, trimmed; the learned state is written back to the policy object."""
