@@ -9,10 +9,10 @@ import pytest
 from typer.testing import CliRunner
 
 import crnsim
-from crnsim import distributed as crn_dask
 from crnsim.cli import app
 from crnsim.errors import ConfigError
 from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
+from crnsim.experiments import dask as crn_dask
 
 runner = CliRunner()
 
@@ -43,7 +43,8 @@ def scheduler():
 
 def test_local_backend_imports_no_dask():
     code = (
-        "import sys; import crnsim.cli, crnsim.experiments, crnsim.sweep, crnsim.reproduce; "
+        "import sys; import crnsim.cli, crnsim.experiments, crnsim.experiments.sweep; "
+        "import crnsim.reproduce; "
         "assert not {'dask', 'distributed'} & set(sys.modules), 'dask imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -66,7 +67,7 @@ def test_dask_local_cluster_of_2_equals_1_local_worker():
 
 
 def test_a_scheduler_fills_the_store_that_resume_reads(scheduler, tmp_path, monkeypatch):
-    from crnsim import experiments
+    from crnsim.experiments import runner as experiments
 
     advanced = []
     monkeypatch.setattr(experiments.Progress, "advance", lambda self, n=1: advanced.append(n))

@@ -301,7 +301,7 @@ def sweep(
 ) -> None:
     """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
     from crnsim.experiments import load_sweep
-    from crnsim.sweep import run_sweep
+    from crnsim.experiments.sweep import run_sweep
 
     try:
         grid = load_sweep(file)

@@ -1,7 +1,7 @@
 """Sweeps on a Dask cluster: ``run_grid(..., backend="dask")``, ``--backend dask``.
 
 A ``dask.distributed`` client is used as one more ``concurrent.futures.Executor``: the blocks
-of tasks of :mod:`crnsim.experiments` go to its workers and come back as they finish, and
+of tasks of :mod:`crnsim.experiments.runner` go to its workers and come back as they finish, and
 this process stores each task's table, so ``--resume`` and the progress bar work as on the
 local backend. If a worker dies, the scheduler runs its unfinished blocks again on the
 others; a task's table depends on the task only, so the result is the same.
@@ -64,7 +64,7 @@ def dask_executor(
         worker runs other versions of crnsim or numpy than this process.
     """
     distributed = _import_distributed()
-    from crnsim.experiments import default_workers
+    from crnsim.experiments.runner import default_workers
 
     with ExitStack() as stack:
         if scheduler is None:

@@ -7,7 +7,8 @@ from typing import Any
 
 import pandas as pd
 
-from crnsim.experiments import BLOCK_SECONDS, METRICS, Grid, run_grid
+from crnsim.experiments.grid import METRICS, Grid
+from crnsim.experiments.runner import BLOCK_SECONDS, run_grid
 from crnsim.figures import age_figure, ecdf_figure, save_figure
 from crnsim.io import write_parquet
 from crnsim.reproduce import ecdf_table, series_table
