@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -18,7 +19,9 @@ from rich.table import Table
 from crnsim import __version__
 from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
-from crnsim.policies import POLICY_NAMES, make_policy
+from crnsim.policies import POLICY_NAMES
+from crnsim.policies import label as policy_label
+from crnsim.policies.registry import from_spec, parse_spec
 from crnsim.scenario import Scenario
 
 app = typer.Typer(
@@ -68,7 +71,7 @@ def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
 def summary_table(title: str, rows: dict[str, dict[str, float]], note: str | None = None) -> Table:
     """A rich table of summaries, one row per label."""
     table = Table(title=title, caption=note)
-    table.add_column("policy")
+    table.add_column("policy", overflow="fold")
     cols = [
         ("mean_error", "mean error (m)", "{:.2f}"),
         ("frac_under_5m", "tracks < 5 m", "{:.1%}"),
@@ -84,10 +87,48 @@ def summary_table(title: str, rows: dict[str, dict[str, float]], note: str | Non
     return table
 
 
+def policy_from_options(
+    spec: str,
+    *,
+    method: str | None = None,
+    age: str | None = None,
+    reward: str | None = None,
+    exploration: float | None = None,
+) -> Any:
+    """The policy of ``--policy SPEC``; ``--method``, ``--age``, ``--reward`` and
+    ``--exploration`` add the options ``method``/``age`` of aoi and ``reward``/``c`` of ucb."""
+    parsed = parse_spec(spec)
+    name = (parsed.name or "").lower()
+    options, bare = dict(parsed.options), parsed.bare
+    if bare is not None and name == "aoi":  # aoi:coverage, the short form of method=coverage
+        options, bare = {"method": bare, **options}, None
+    given = False
+    for flag, key, value, owner in (
+        ("--method", "method", method, "aoi"),
+        ("--age", "age", age, "aoi"),
+        ("--reward", "reward", reward, "ucb"),
+        ("--exploration", "c", exploration, "ucb"),
+    ):
+        if value is None:
+            continue
+        if name != owner:
+            raise ConfigError(f"{flag} applies only to policy {owner!r}, not {spec!r}")
+        if key in options:
+            raise ConfigError(f"{flag} and the option {key!r} of --policy {spec!r}: give one")
+        options[key] = value
+        given = True
+    return from_spec(replace(parsed, options=options, bare=bare) if given else parsed)
+
+
 @app.command()
 def run(
     policy: Annotated[
-        str, typer.Option(help=f"Selection policy: {', '.join(POLICY_NAMES)}.")
+        str,
+        typer.Option(
+            help=f"Selection policy spec: a name ({', '.join(POLICY_NAMES)}, or one a package "
+            "registers) with options, e.g. ucb:c=2,reward=mean or aoi:coverage, or an import "
+            "path module:Class."
+        ),
     ] = "aoi",
     method: Annotated[
         str | None,
@@ -146,35 +187,24 @@ def run(
 
     try:
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
-        options: dict[str, object] = {}
-        if age is not None:
-            if policy != "aoi":
-                raise ConfigError(f"--age applies only to policy 'aoi', not {policy!r}")
-            options["age"] = age
-        for flag, key, value in (
-            ("--reward", "reward", reward),
-            ("--exploration", "c", exploration),
-        ):
-            if value is not None:
-                if policy != "ucb":
-                    raise ConfigError(f"{flag} applies only to policy 'ucb', not {policy!r}")
-                options[key] = value
-        pol = make_policy(policy, method, **options)
+        pol = policy_from_options(
+            policy, method=method, age=age, reward=reward, exploration=exploration
+        )
         from crnsim.simulation import check_engine
 
         check_engine(engine)
     except ConfigError as exc:
         fail(str(exc))
+    name = policy_label(pol)
     result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
     note = None
     if result.scenario.full_feedback:
         note = f"C = {result.scenario.capacity} ≥ M = {result.scenario.n_nodes}: full feedback."
-    label = policy if method is None else f"{policy} ({method})"
     console.print(
         summary_table(
             f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity}, "
             f"{result.scenario.n_cpi} CPIs, {len(result.periods)} update periods, seed {seed}",
-            {label: result.summary()},
+            {name: result.summary()},
             note,
         )
     )
@@ -188,8 +218,7 @@ def run(
         write_json(
             {
                 "crnsim_version": __version__,
-                "policy": policy,
-                "method": method,
+                "policy": name,
                 "seed": seed,
                 "scenario": result.scenario.model_dump(),
                 "summary": result.summary(),

@@ -19,7 +19,7 @@ from crnsim.engine.loop import FCRun
 from crnsim.errors import ConfigError
 from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
 from crnsim.nodes import NodeBlock, NodeHistory, NodeStage, NodeTracks, simulate_nodes
-from crnsim.policies import Full, Policy, make_policy
+from crnsim.policies import Full, Policy, resolve
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -133,9 +133,13 @@ def check_engine(engine: str) -> None:
         raise ConfigError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
 
 
-def prepare(scenario: Scenario, policy: str | Policy) -> tuple[Scenario, Any]:
-    """The policy object for ``policy``, and the scenario it runs with (C = M for ``full``)."""
-    pol: Any = make_policy(policy) if isinstance(policy, str) else policy
+def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
+    """The policy object for ``policy``, and the scenario it runs with (C = M for ``full``).
+
+    ``policy`` is anything :func:`crnsim.policies.resolve` takes: a spec string
+    (``"ucb:c=2"``, ``"mymod:MyPolicy"``), a policy object, a class or a factory.
+    """
+    pol: Any = resolve(policy)
     if isinstance(pol, Full):
         scenario = scenario.replace(capacity=scenario.n_nodes)
     return scenario, pol

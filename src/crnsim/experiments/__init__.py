@@ -24,7 +24,7 @@ from crnsim.experiments.grid import (
     Task,
     load_sweep,
     make_tasks,
-    parse_policy,
+    policy_digest,
     run_seed,
 )
 from crnsim.experiments.runner import (
@@ -64,7 +64,7 @@ __all__ = [
     "load_sweep",
     "make_blocks",
     "make_tasks",
-    "parse_policy",
+    "policy_digest",
     "resolve_backend",
     "run_block",
     "run_blocks",

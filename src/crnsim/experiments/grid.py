@@ -10,9 +10,11 @@ on the task only. :mod:`crnsim.experiments.runner` runs them.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import itertools
 import json
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +23,7 @@ import numpy as np
 
 from crnsim import __version__
 from crnsim.errors import ConfigError
-from crnsim.policies import make_policy
+from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
 from crnsim.simulation import FC_FIELDS
 
@@ -44,11 +46,32 @@ def run_seed(root: int, run: int) -> int:
     return int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
-def parse_policy(spec: str) -> tuple[str, str | None]:
-    """``"aoi"`` → (aoi, None); ``"aoi:coverage"`` → (aoi, coverage). Validated."""
-    name, _, method = spec.partition(":")
-    make_policy(name, method or None)  # raises ConfigError naming a bad name or method
-    return name, method or None
+#: What ``Grid(policies=...)`` takes: a spec string (``"ucb:c=2"``), a policy object, a
+#: policy class or a zero-argument factory.
+PolicyLike = Any
+
+
+def policy_digest(policy: PolicyLike) -> str | None:
+    """A hash of a policy object, class or factory as pickled to workers; None for a spec.
+
+    Pickling an object stores its attributes (its hyperparameters) and the import path of its
+    class; a class or function pickles as its import path only.
+
+    Raises
+    ------
+    ConfigError
+        If it cannot be pickled (a lambda, a class defined inside a function, ...).
+    """
+    if isinstance(policy, str):
+        return None
+    try:
+        data = pickle.dumps(policy, protocol=4)
+    except Exception as exc:
+        raise ConfigError(
+            f"policy {label(policy)!r}: cannot be pickled to workers or fingerprinted "
+            f"({type(exc).__name__}: {exc}); define it at the top level of a module"
+        ) from None
+    return hashlib.sha256(data).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -61,51 +84,90 @@ class Grid:
         Fields fixed for the whole grid.
     points : list of dict
         Overrides of ``base``, one per grid point (e.g. ``[{"capacity": 2}, …]``).
-    policies : list of str
-        Policy specs, ``name`` or ``name:method`` (``aoi:coverage``).
+    policies : list
+        Policy specs (``"aoi"``, ``"aoi:coverage"``, ``"ucb:c=2,reward=mean"``,
+        ``"mypkg.policies:Oldest"``), policy objects, policy classes or zero-argument
+        factories. Each run gets a fresh policy: a deep copy of an object, a new call of a
+        class or factory. In the results each is named by its label
+        (:func:`crnsim.policies.label`): a spec by itself, an object by its ``name``, else by
+        ``module:Class``; two different policies may not share a label.
     runs : int
         Runs per (point, policy).
     seed : int
         The root seed.
-    pairs : list of (int, str) or None
+    pairs : list of (int, policy) or None
         If given, only these (point index, policy) combinations are run, instead of the full
         product (the paper's figures are a union of two grids).
     """
 
     base: Scenario
     points: list[dict[str, Any]]
-    policies: list[str]
+    policies: list[PolicyLike]
     runs: int
     seed: int = 0
-    pairs: list[tuple[int, str]] | None = None
+    pairs: list[tuple[int, PolicyLike]] | None = None
 
-    def combos(self) -> list[tuple[int, str]]:
-        """The (point index, policy spec) combinations to run, in a fixed order."""
+    def combos(self) -> list[tuple[int, PolicyLike]]:
+        """The (point index, policy) combinations to run, in a fixed order, each once."""
         if self.pairs is not None:
-            return list(dict.fromkeys(self.pairs))
-        return [(i, p) for i in range(len(self.points)) for p in self.policies]
+            pairs = list(self.pairs)
+        else:
+            pairs = [(i, p) for i in range(len(self.points)) for p in self.policies]
+        seen: dict[tuple[int, str], PolicyLike] = {}
+        for i, policy in pairs:
+            seen.setdefault((i, label(policy)), policy)
+        return [(i, policy) for (i, _), policy in seen.items()]
 
     def scenario(self, i: int) -> Scenario:
         """The validated Scenario of point ``i``."""
         return self.base.replace(**self.points[i])
 
     def validate(self) -> None:
-        """Raise ConfigError on a bad point, policy or run count."""
+        """Raise ConfigError on a bad point, policy or run count, or a label two share."""
         if self.runs < 1:
             raise ConfigError(f"field 'runs': must be at least 1, got {self.runs}")
         if not self.points:
             raise ConfigError("field 'grid': no grid points")
         for i in range(len(self.points)):
             self.scenario(i)
-        for _, spec in self.combos():
-            parse_policy(spec)
+        pairs = self.pairs if self.pairs is not None else [(0, p) for p in self.policies]
+        if not pairs:
+            raise ConfigError("field 'policies': no policies")
+        by_label: dict[str, PolicyLike] = {}
+        for _, policy in pairs:
+            name = label(policy)
+            if name in by_label:
+                other = by_label[name]
+                if other is not policy and not _same_policy(other, policy):
+                    raise ConfigError(
+                        f"field 'policies': two different policies share the label {name!r}; "
+                        "give each a distinct name attribute"
+                    )
+                continue
+            by_label[name] = policy
+            resolve(copy.deepcopy(policy) if _is_object(policy) else policy)
+
+    def digests(self) -> dict[str, str]:
+        """:func:`policy_digest` of each policy that is not a spec string, by label."""
+        found = {}
+        for _, policy in self.combos():
+            digest = policy_digest(policy)
+            if digest is not None:
+                found[label(policy)] = digest
+        return found
 
     def fingerprint(self) -> str:
-        """A hash of everything that determines the results (for --resume)."""
+        """A hash of everything that determines the results (for --resume).
+
+        Policies count by label and, for objects, classes and factories, by their pickled
+        form (:func:`policy_digest`): an object's hyperparameters count, the code of a user's
+        class does not (as crnsim's own code counts by its version).
+        """
         doc = {
             "base": self.base.model_dump(),
             "points": self.points,
-            "combos": self.combos(),
+            "combos": [(i, label(p)) for i, p in self.combos()],
+            "policies": self.digests(),
             "seed": self.seed,
             "version": __version__,
         }
@@ -114,15 +176,38 @@ class Grid:
         ]
 
 
+def _is_object(policy: PolicyLike) -> bool:
+    """A policy object (not a spec, class or factory)."""
+    return not isinstance(policy, str | type) and hasattr(policy, "select")
+
+
+def _same_policy(a: PolicyLike, b: PolicyLike) -> bool:
+    if isinstance(a, str) or isinstance(b, str):
+        return False  # equal labels: a string and an object, or the same string (caught before)
+    try:
+        return policy_digest(a) == policy_digest(b)
+    except ConfigError:
+        return False
+
+
+def fresh_policy(policy: PolicyLike) -> PolicyLike:
+    """What one run starts from: a deep copy of a policy object; a spec, class or factory as
+    is (each is built anew). No state passes from one run to another."""
+    return copy.deepcopy(policy) if _is_object(policy) else policy
+
+
 @dataclass(frozen=True)
 class Task:
-    """One run seed and every (point, policy) sharing one network."""
+    """One run seed and every (point, policy) sharing one network.
+
+    ``members`` holds (point index, overrides, label, policy) for each.
+    """
 
     group: int
     run: int
     seed: int
     base: dict[str, Any]
-    members: tuple[tuple[int, dict[str, Any], str], ...]
+    members: tuple[tuple[int, dict[str, Any], str, PolicyLike], ...]
     keep_errors: bool = False
 
     @property
@@ -132,11 +217,11 @@ class Task:
 
 def make_tasks(grid: Grid) -> list[Task]:
     """Tasks of a grid: combos grouped by their network (fields other than FC_FIELDS)."""
-    groups: dict[str, list[tuple[int, dict[str, Any], str]]] = {}
-    for i, spec in grid.combos():
+    groups: dict[str, list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
+    for i, policy in grid.combos():
         sc = grid.scenario(i).model_dump()
         key = json.dumps({k: v for k, v in sc.items() if k not in FC_FIELDS}, sort_keys=True)
-        groups.setdefault(key, []).append((i, grid.points[i], spec))
+        groups.setdefault(key, []).append((i, grid.points[i], label(policy), policy))
     base = grid.base.model_dump()
     return [
         Task(g, r, run_seed(grid.seed, r), base, tuple(members))
@@ -175,7 +260,7 @@ def load_sweep(path: str | Path) -> Grid:
         or not policies
         or not all(isinstance(p, str) for p in policies)
     ):
-        raise bad("field 'policies': must be a non-empty list of policy names")
+        raise bad("field 'policies': must be a non-empty list of policy specs")
     scenario = doc.get("scenario", {})
     grid = doc.get("grid", {})
     for name, table in (("scenario", scenario), ("grid", grid)):
@@ -203,7 +288,7 @@ def load_sweep(path: str | Path) -> Grid:
             raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
     for spec in policies:
         try:
-            parse_policy(spec)
+            resolve(spec)
         except ConfigError as exc:
             raise bad(f"field 'policies': {exc}") from None
     return Grid(base=base, points=points or [{}], policies=list(policies), runs=runs, seed=seed)

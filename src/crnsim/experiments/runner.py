@@ -32,11 +32,11 @@ from crnsim.experiments.grid import (
     THRESHOLDS,
     Grid,
     Task,
+    fresh_policy,
     make_tasks,
-    parse_policy,
 )
 from crnsim.experiments.store import Store
-from crnsim.policies import make_policy
+from crnsim.policies import label
 from crnsim.scenario import Scenario
 from crnsim.simulation import prepare, run_fusion_center, simulate_network, streams
 
@@ -45,9 +45,8 @@ def run_task(task: Task) -> pd.DataFrame:
     """Run one task; one row per (point, policy) with summaries and reduced curves."""
     rows = []
     network = None
-    for point, overrides, spec in task.members:
-        name, method = parse_policy(spec)
-        sc, policy = prepare(Scenario(**{**task.base, **overrides}), make_policy(name, method))
+    for point, overrides, name, spec in task.members:
+        sc, policy = prepare(Scenario(**{**task.base, **overrides}), fresh_policy(spec))
         rng = streams(task.seed)
         if network is None:
             network = simulate_network(sc, rng)
@@ -57,7 +56,7 @@ def run_task(task: Task) -> pd.DataFrame:
         rows.append(
             {
                 "point": point,
-                "policy": spec,
+                "policy": name,
                 "run": task.run,
                 "seed": task.seed,
                 **{k: summary[k] for k in METRICS},
@@ -273,8 +272,14 @@ def run_grid(
     if block_tasks is not None and block_tasks < 1:
         raise ConfigError(f"block_tasks must be at least 1, got {block_tasks}")
     tasks = make_tasks(grid)
+    n_workers = workers or default_workers()
+    if (
+        backend == "dask"
+        or isinstance(executor, ProcessPoolExecutor)
+        or (executor is None and n_workers > 1)
+    ):
+        grid.digests()  # a policy that cannot be pickled to workers: one line, before any work
     with ExitStack() as stack:
-        n_workers = workers or default_workers()
         pool = executor
         if backend == "dask":  # connect first: a bad address must not touch the store
             from crnsim.experiments.dask import dask_executor
@@ -384,7 +389,7 @@ def assemble(grid: Grid, tasks: Iterable[Task], results: dict[str, pd.DataFrame]
     fields = sorted({k for p in grid.points for k in p})
     for f in fields:
         table.insert(0, f, [grid.points[i].get(f, getattr(grid.base, f)) for i in table["point"]])
-    order = {combo: k for k, combo in enumerate(grid.combos())}
+    order = {(i, label(p)): k for k, (i, p) in enumerate(grid.combos())}
     table["_order"] = [order[(i, p)] for i, p in zip(table["point"], table["policy"], strict=True)]
     table = table.sort_values(["_order", "run"], kind="stable", ignore_index=True)
     return table.drop(columns=["_order", "point"])

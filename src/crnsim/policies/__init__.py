@@ -1,4 +1,9 @@
-"""Node-selection policies: the paper's track-sensitive AoI, UCB, random, and baselines."""
+"""Node-selection policies: the paper's track-sensitive AoI, UCB, random, and baselines.
+
+Any policy is named by a spec string (``"ucb:c=2,reward=mean"``, ``"aoi:coverage"``,
+``"mypkg.policies:Oldest"``; see :mod:`crnsim.policies.registry`) and built by
+:func:`resolve`; :func:`register` and the entry-point group ``crnsim.policies`` add names.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,9 @@ from crnsim.policies.base import (
     NOT_VISIBLE,
     UNKNOWN,
     VISIBLE,
+    BasePolicy,
     Policy,
+    PolicyError,
     Reports,
     View,
     check_policy,
@@ -20,69 +27,51 @@ from crnsim.policies.base import (
 )
 from crnsim.policies.full import Full
 from crnsim.policies.random import Random
+from crnsim.policies.registry import available, build, label, lookup, register, resolve
 from crnsim.policies.round_robin import RoundRobin
-from crnsim.policies.ucb import UCB, check_ucb_options
+from crnsim.policies.ucb import UCB
 
-#: Names accepted by :func:`make_policy`.
+register("aoi", AoI, short="method")
+register("ucb", UCB)
+register("random", Random)
+register("round-robin", RoundRobin)
+register("full", Full)
+
+#: The built-in policies' names (every name :func:`available` lists is accepted).
 POLICY_NAMES = ("aoi", "ucb", "random", "round-robin", "full")
-
-_OPTIONS: dict[str, tuple[str, ...]] = {
-    "aoi": ("age",),
-    "ucb": ("c", "reward"),
-    "random": (),
-    "round-robin": (),
-    "full": (),
-}
 
 
 def make_policy(name: str, method: str | None = None, **options: Any) -> Policy:
-    """Build a policy from its name, validating every argument.
+    """Build a registered policy from its name and options, validating every argument.
+
+    ``make_policy("aoi", "coverage")`` is ``resolve("aoi:method=coverage")``.
 
     Parameters
     ----------
     name : str
-        One of :data:`POLICY_NAMES`.
+        A registered name (:func:`available`), case-insensitive.
     method : str, optional
         For ``"aoi"`` only: one of :data:`METHODS` (default ``"greedy-matching"``).
     **options
-        The policy's hyperparameters: ``c`` and ``reward`` for ``"ucb"``; none for the others.
+        The policy's hyperparameters: ``method`` and ``age`` for ``"aoi"``; ``c`` and
+        ``reward`` for ``"ucb"``; none for the other built-ins.
 
     Raises
     ------
     ConfigError
         With a one-line message naming the bad name, method or option.
     """
-    if name not in POLICY_NAMES:
-        raise ConfigError(f"unknown policy {name!r} (choose from {', '.join(POLICY_NAMES)})")
-    if method is not None and name != "aoi":
-        raise ConfigError(f"method {method!r} applies only to policy 'aoi', not {name!r}")
-    allowed = _OPTIONS[name]
-    for key in options:
-        if key not in allowed:
-            hint = f" (choose from {', '.join(allowed)})" if allowed else " (it takes none)"
-            raise ConfigError(f"unknown option {key!r} for policy {name!r}{hint}")
-    if name == "aoi":
-        chosen = "greedy-matching" if method is None else method
-        if chosen not in METHODS:
-            raise ConfigError(f"unknown method {chosen!r} (choose from {', '.join(METHODS)})")
-        age = options.get("age", "previous")
-        if age not in AGES:
-            raise ConfigError(
-                f"unknown age {age!r} for policy 'aoi' (choose from {', '.join(AGES)})"
-            )
-        return AoI(method=chosen, age=age)
-    if name == "ucb":
-        ucb = UCB(**options)
-        check_ucb_options(ucb.c, ucb.reward)
-        return ucb
-    if name == "random":
-        return Random()
-    if name == "round-robin":
-        return RoundRobin()
-    return Full()
+    entry = lookup(name)
+    if method is not None:
+        if entry.short != "method":
+            raise ConfigError(f"method {method!r} applies only to policy 'aoi', not {name!r}")
+        options = {"method": method, **options}
+    policy: Policy = build(entry.factory, options, name)
+    return policy
 
 
 __all__ = [
+    "AGES",
     "METHODS",
     "NOT_VISIBLE",
     "POLICY_NAMES",
@@ -90,17 +79,23 @@ __all__ = [
     "UNKNOWN",
     "VISIBLE",
     "AoI",
+    "BasePolicy",
     "Full",
     "Policy",
+    "PolicyError",
     "Random",
     "Reports",
     "RoundRobin",
     "View",
     "aoi",
     "aoi_weights",
+    "available",
     "check_policy",
+    "label",
     "make_policy",
     "make_view",
     "random_view",
+    "register",
+    "resolve",
     "solve",
 ]

@@ -38,7 +38,14 @@ import numpy.typing as npt
 
 from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.base import NOT_VISIBLE, VISIBLE, BoolArray, FloatArray, IntArray
+from crnsim.policies.base import (
+    NOT_VISIBLE,
+    VISIBLE,
+    BasePolicy,
+    BoolArray,
+    FloatArray,
+    IntArray,
+)
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
@@ -545,19 +552,21 @@ def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
     return chosen
 
 
-class AoI:
+class AoI(BasePolicy):
     """Track-sensitive Age-of-Information selection (the paper's policy).
 
     Parameters
     ----------
     method : str
         How to solve the selection from the weights: one of :data:`METHODS`. Validated
-        when selecting (and by :func:`crnsim.policies.make_policy`).
+        by :meth:`validate`, when built from a spec and when selecting.
     age : {"previous", "incremented"}
         Which age stands for Δ_j[t] in F_kj = Δ_j[t]/σ_kj, since the selection happens
         before step 8 computes it: ``"previous"`` (default) uses Δ_j[t − 1], the age the FC
         holds; ``"incremented"`` uses Δ_j[t − 1] + 1, the age the track reaches at t if it
         is not updated.
+
+    Its spec is ``aoi:method=coverage,age=incremented`` (or ``aoi:coverage``).
     """
 
     def __init__(self, method: str = "greedy-matching", age: str = "previous") -> None:
@@ -567,6 +576,15 @@ class AoI:
     def __repr__(self) -> str:
         return f"AoI(method={self.method!r}, age={self.age!r})"
 
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming a bad ``method`` or ``age``."""
+        if self.method not in METHODS:
+            raise ConfigError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
+        if self.age not in AGES:
+            raise ConfigError(
+                f"unknown age {self.age!r} for policy 'aoi' (choose from {', '.join(AGES)})"
+            )
+
     def select(self, view: View, rng: np.random.Generator) -> IntArray:
         """Select ``view.capacity`` nodes by the AoI weights; ``rng`` is unused.
 
@@ -574,10 +592,7 @@ class AoI:
         -------
         (view.capacity,) intp
         """
-        if self.method not in METHODS:
-            raise ConfigError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
-        if self.age not in AGES:
-            raise ConfigError(f"unknown age {self.age!r} (choose from {', '.join(AGES)})")
+        self.validate()
         weights, node_weight = aoi_weights(
             view, age_offset=1.0 if self.age == "incremented" else 0.0
         )

@@ -3,17 +3,23 @@
 A policy is any object with ``select(view, rng) -> node indices``. Learning policies may also
 define ``reset()`` (called once before each run) and ``observe(reports)`` (called after each
 update period with what the selected nodes reported). A policy sees only what the fusion
-center knows, the :class:`View`; never ground truth.
+center knows, the :class:`View`; never ground truth. :class:`BasePolicy` is a base class to
+subclass (no-op hooks, a name that is its spec); :func:`check_policy` checks any policy.
 """
 
 from __future__ import annotations
 
+import abc
 import copy
+import difflib
+import inspect
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
+
+from crnsim.policies.registry import format_value, registered_name
 
 if TYPE_CHECKING:
     from crnsim.scenario import Scenario
@@ -178,51 +184,234 @@ def random_view(
     )
 
 
-def check_policy(policy: Policy, *, n_views: int = 20, seed: int = 0) -> None:
-    """Conformance check for a selection policy; raises ``AssertionError`` on a violation.
+#: The methods the engine calls on a policy; ``select`` is the only required one.
+HOOKS = ("select", "reset", "observe")
 
-    Checks, on random views of several sizes (no tracks, fewer tracks than nodes, more):
-    the answer has ``capacity`` distinct in-range integers; the same learned state and rng
-    state give the same answer (checked on a deep copy); the view is not modified;
-    ``reset``/``observe``, if present, accept the documented arguments. Run it in your
-    own CI, like Gymnasium's ``check_env``.
+
+class PolicyError(AssertionError):
+    """A policy does not conform to the protocol (raised by :func:`check_policy`).
+
+    Raised explicitly, never by an ``assert`` statement, so checks run under ``python -O``
+    too; an ``AssertionError`` so that test runners report it as a failed check.
+    """
+
+
+class BasePolicy(abc.ABC):
+    """A base class for selection policies: no-op hooks and a name that is the policy's spec.
+
+    Subclasses implement :meth:`select`, and :meth:`reset`/:meth:`observe` if they learn.
+    As in scikit-learn, the constructor only stores its keyword arguments (its
+    hyperparameters) under their own names; :meth:`validate` checks them, once, when the
+    policy is built from a spec; learned state lives in attributes with a trailing underscore,
+    set by :meth:`reset`.
+    """
+
+    @abc.abstractmethod
+    def select(self, view: View, rng: np.random.Generator) -> npt.ArrayLike:
+        """Return ``view.capacity`` distinct node indices in ``[0, view.n_nodes)``."""
+
+    def reset(self) -> None:  # noqa: B027 - a hook that may stay a no-op
+        """Forget what was learned; called once before each run. Does nothing here."""
+
+    def observe(self, reports: Reports) -> None:  # noqa: B027 - a hook that may stay a no-op
+        """Learn from an update period's reports. Does nothing here."""
+
+    def validate(self) -> None:  # noqa: B027 - a hook that may stay a no-op
+        """Raise :class:`~crnsim.errors.ConfigError` naming a bad hyperparameter."""
+
+    @classmethod
+    def _parameters(cls) -> list[inspect.Parameter]:
+        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        params = inspect.signature(cls.__init__).parameters.values()
+        return [p for p in params if p.name != "self" and p.kind in kinds]
+
+    def get_params(self) -> dict[str, Any]:
+        """The hyperparameters: the constructor's arguments, read back from the attributes."""
+        return {p.name: getattr(self, p.name) for p in self._parameters() if hasattr(self, p.name)}
+
+    @property
+    def name(self) -> str:
+        """The spec that rebuilds this policy: its registered name (else ``module:Class``),
+        then the hyperparameters that differ from their defaults, e.g. ``ucb:c=2,reward=mean``.
+
+        Results (``RunResult.policy``, the ``policy`` column of a grid) name the policy so.
+        Override it with a class attribute ``name = "..."`` if you prefer another label.
+        """
+        cls = type(self)
+        head = registered_name(cls) or f"{cls.__module__}:{cls.__qualname__}"
+        changed = []
+        for p in self._parameters():
+            if not hasattr(self, p.name):
+                continue
+            value = getattr(self, p.name)
+            if p.default is not p.empty and _same(value, p.default):
+                continue
+            changed.append(f"{p.name}={format_value(value)}")
+        return f"{head}:{','.join(changed)}" if changed else head
+
+
+def _same(a: object, b: object) -> bool:
+    """Whether a hyperparameter equals its default (``True`` is not ``1`` here)."""
+    if isinstance(a, bool) != isinstance(b, bool):
+        return False
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):  # e.g. an array compared with a default
+        return False
+
+
+def misspelled_hooks(policy: object) -> list[tuple[str, str]]:
+    """Public methods of ``policy`` whose names look like a hook but are not one.
+
+    Returns (method, hook) pairs, e.g. ``[("observ", "observe")]``: the engine calls only
+    ``select``, ``reset`` and ``observe``, so a misspelled hook would silently never run
+    (a :class:`BasePolicy` subclass even has a no-op ``observe`` to call instead). Other
+    public methods (helpers such as ``UCB.index``) are fine.
+    """
+    found = []
+    cls = type(policy)
+    for attr in dir(cls):
+        if attr.startswith("_") or attr in HOOKS or not callable(getattr(cls, attr, None)):
+            continue
+        close = difflib.get_close_matches(attr.lower(), HOOKS, n=1, cutoff=0.75)
+        if close:
+            found.append((attr, close[0]))
+    return found
+
+
+#: Consecutive update periods per episode of :func:`check_policy` (one network, one run).
+EPISODE = 4
+
+
+def _takes(method: Any, n_args: int) -> bool:
+    try:
+        inspect.signature(method).bind(*([None] * n_args))
+    except TypeError:
+        return False
+    except ValueError:  # no signature to read (a builtin): assume it does
+        return True
+    return True
+
+
+def reports_for(view: View, selected: IntArray) -> Reports:
+    """Reports consistent with ``view``: each selected node reports its VISIBLE tracks."""
+    visible = view.visibility == VISIBLE
+    rows = [(k, j) for k in selected.tolist() for j in np.flatnonzero(visible[k])]
+    node = np.array([k for k, _ in rows], dtype=np.intp)
+    track = np.array([j for _, j in rows], dtype=np.intp)
+    reports = Reports(
+        t=view.t,
+        selected=selected.copy(),
+        node=node,
+        track_id=view.track_ids[track].astype(np.intp),
+        variance=view.variances[node, track].astype(np.float64),
+        n_tracks=view.n_tracks,
+    )
+    _readonly(reports.selected, reports.node, reports.track_id, reports.variance)
+    return reports
+
+
+def check_policy(policy: object, *, n_views: int = 20, seed: int = 0) -> None:
+    """Conformance check for a selection policy; raises :class:`PolicyError` on a violation.
+
+    Run it in your own CI, like Gymnasium's ``check_env``. It checks that
+
+    * ``select(view, rng)`` exists, and ``reset()`` and ``observe(reports)``, if present,
+      take those arguments; no public method is a misspelled hook (``observ``, ``rest``,
+      ``Select``: the engine would never call it);
+    * on ``n_views`` random views, in runs of :data:`EPISODE` consecutive update periods on
+      one network (sizes vary: no tracks, fewer tracks than nodes, more), each answer is
+      ``capacity`` distinct node indices in range; the view is not modified; a deep copy of
+      the policy, given the same rng state, answers the same (everything it learned is in
+      the object); after each answer, ``observe`` gets consistent reports and must not
+      change the array ``select`` returned;
+    * if it has ``reset``, each run starts with it, and a run replayed after ``reset()``
+      gives the same answers (it forgets what it learned).
+
+    The checks raise explicitly (no ``assert``), so they also run under ``python -O``.
     """
     name = type(policy).__name__
-    assert hasattr(policy, "select"), f"{name} has no select(view, rng) method"
-    if hasattr(policy, "reset"):
-        policy.reset()
-    seeds = np.random.SeedSequence(seed).spawn(n_views)
-    for i, ss in enumerate(seeds):
+    select = getattr(policy, "select", None)
+    if not callable(select):
+        raise PolicyError(f"{name} has no select(view, rng) method")
+    for attr, hook in misspelled_hooks(policy):
+        raise PolicyError(
+            f"{name}.{attr} looks like a misspelled {hook!r}: the engine calls only "
+            f"{', '.join(HOOKS)}, so it would never run"
+        )
+    for hook, n_args, signature in (
+        ("select", 2, "select(view, rng)"),
+        ("reset", 0, "reset()"),
+        ("observe", 1, "observe(reports)"),
+    ):
+        method = getattr(policy, hook, None)
+        if method is not None and not (callable(method) and _takes(method, n_args)):
+            raise PolicyError(f"{name}.{hook} must be a method {signature}")
+    reset = getattr(policy, "reset", None)
+    seeds = np.random.SeedSequence(seed).spawn(max(1, -(-n_views // EPISODE)))
+    for e, ss in enumerate(seeds):
         rng = np.random.default_rng(ss)
         n_nodes = int(rng.integers(1, 12))
-        n_tracks = [0, max(n_nodes - 1, 0), 3 * n_nodes][i % 3]
         capacity = int(rng.integers(1, n_nodes + 1))
-        view = random_view(rng, n_nodes=n_nodes, n_tracks=n_tracks, capacity=capacity, t=i + 1)
-        before = (view.visibility.copy(), view.variances.copy(), view.ages.copy())
-        twin_policy = copy.deepcopy(policy)  # same learned state, to check determinism
-        # one child for both: each ss.spawn call returns a new, different child
-        child = ss.spawn(1)[0]
-        state = np.random.default_rng(child)
-        twin = np.random.default_rng(child)
-        try:
-            first = validate_selection(policy.select(view, state), view, name)
-        except RuntimeError as exc:
-            raise AssertionError(str(exc)) from None
-        assert np.array_equal(before[0], view.visibility), f"{name} modified view.visibility"
-        assert np.array_equal(before[1], view.variances, equal_nan=True), (
-            f"{name} modified view.variances"
-        )
-        assert np.array_equal(before[2], view.ages), f"{name} modified view.ages"
-        assert np.array_equal(
-            first, validate_selection(twin_policy.select(view, twin), view, name)
-        ), f"{name} is not deterministic given its state and rng"
-        if hasattr(policy, "observe"):
-            reports = Reports(
-                t=view.t,
-                selected=first,
-                node=first.copy(),
-                track_id=np.zeros(first.size, dtype=np.intp),
-                variance=np.ones(first.size),
-                n_tracks=max(view.n_tracks, 1),
+        views = [
+            random_view(
+                rng,
+                n_nodes=n_nodes,
+                n_tracks=[0, max(n_nodes - 1, 0), 3 * n_nodes][(e + t) % 3],
+                capacity=capacity,
+                t=t + 1,
             )
-            policy.observe(reports)
+            for t in range(EPISODE)
+        ]
+        streams = ss.spawn(EPISODE)  # one rng state per update period, shared with the twin
+        if reset is not None:
+            reset()
+        first = _episode(policy, name, views, streams)
+        if reset is not None:
+            reset()
+            again = _episode(policy, name, views, streams)
+            for t, (a, b) in enumerate(zip(first, again, strict=True), start=1):
+                if not np.array_equal(a, b):
+                    raise PolicyError(
+                        f"{name} answered {b.tolist()} in update period {t} after reset(), "
+                        f"{a.tolist()} before: reset() must forget what it learned"
+                    )
+
+
+def _episode(
+    policy: Any, name: str, views: list[View], streams: list[np.random.SeedSequence]
+) -> list[IntArray]:
+    """One run of consecutive update periods: select, check, observe; the answers."""
+    observe = getattr(policy, "observe", None)
+    answers = []
+    for view, stream in zip(views, streams, strict=True):
+        before: list[np.ndarray] = [view.visibility.copy(), view.variances.copy(), view.ages.copy()]
+        twin = copy.deepcopy(policy)  # the same learned state, to check determinism
+        raw: Any = policy.select(view, np.random.default_rng(stream))
+        got = _checked(raw, view, name)
+        kept = got.copy()
+        for field, old in zip(("visibility", "variances", "ages"), before, strict=True):
+            if not np.array_equal(old, getattr(view, field), equal_nan=True):
+                raise PolicyError(f"{name} modified view.{field}")
+        other = _checked(twin.select(view, np.random.default_rng(stream)), view, name)
+        if not np.array_equal(got, other):
+            raise PolicyError(
+                f"{name} is not deterministic given its state and rng: {got.tolist()}, then "
+                f"{other.tolist()} from a deep copy (keep all learned state in the object)"
+            )
+        if observe is not None:
+            observe(reports_for(view, kept))
+            if not np.array_equal(np.asarray(raw), kept):
+                raise PolicyError(
+                    f"{name}.observe changed the array select returned: return a copy, not "
+                    "the policy's own state"
+                )
+        answers.append(kept)
+    return answers
+
+
+def _checked(raw: Any, view: View, name: str) -> IntArray:
+    try:
+        return validate_selection(raw, view, name).copy()
+    except RuntimeError as exc:
+        raise PolicyError(str(exc)) from None

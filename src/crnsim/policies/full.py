@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from crnsim.engine.jit import njit
-from crnsim.policies.base import BoolArray, IntArray
+from crnsim.policies.base import BasePolicy, BoolArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
@@ -29,7 +29,7 @@ def select_into(available: BoolArray, out: IntArray) -> None:  # pragma: no cove
                 c += 1
 
 
-class Full:
+class Full(BasePolicy):
     """Select every node, 0, …, M − 1.
 
     The engine runs this policy with capacity M. Given a smaller capacity it still conforms:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from crnsim.engine.jit import njit
-from crnsim.policies.base import FloatArray, IntArray
+from crnsim.policies.base import BasePolicy, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
@@ -22,7 +22,7 @@ def select_into(uniforms: FloatArray, out: IntArray) -> None:  # pragma: no cove
         out[c] = order[c]
 
 
-class Random:
+class Random(BasePolicy):
     """Select ``view.capacity`` distinct nodes uniformly at random, from the policy's rng.
 
     Each selection draws M uniforms, ``rng.random(M)``, and takes the nodes of the C

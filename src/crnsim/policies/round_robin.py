@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from crnsim.engine.jit import njit
-from crnsim.policies.base import IntArray
+from crnsim.policies.base import BasePolicy, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
@@ -20,7 +20,7 @@ def select_into(start: int, n_nodes: int, out: IntArray) -> None:  # pragma: no 
         out[c] = (start + c) % n_nodes
 
 
-class RoundRobin:
+class RoundRobin(BasePolicy):
     """Poll the nodes in cyclic order, C per update period.
 
     ``select`` is a pure function of the state: it returns the C nodes that follow on from

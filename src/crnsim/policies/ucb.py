@@ -23,7 +23,7 @@ import numpy as np
 
 from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.base import BoolArray, FloatArray, IntArray
+from crnsim.policies.base import BasePolicy, BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
@@ -103,7 +103,7 @@ def observe_into(
         means[k] += (reward - means[k]) / counts[k]
 
 
-class UCB:
+class UCB(BasePolicy):
     """UCB1 over nodes.
 
     Parameters
@@ -112,6 +112,8 @@ class UCB:
         c, the exploration constant (paper: 1).
     reward : {"sum", "mean"}
         How a selected node's report is scored; see the module doc.
+
+    Its spec is ``ucb:c=2,reward=mean``.
 
     Attributes
     ----------
@@ -131,9 +133,13 @@ class UCB:
     def __repr__(self) -> str:
         return f"UCB(c={self.c!r}, reward={self.reward!r})"
 
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming a bad ``c`` or ``reward``."""
+        check_ucb_options(self.c, self.reward)
+
     def reset(self) -> None:
         """Forget everything learned; the arrays are sized at the next :meth:`select`."""
-        check_ucb_options(self.c, self.reward)
+        self.validate()
         self.counts_ = np.zeros(0, dtype=np.intp)
         self.mean_reward_ = np.zeros(0)
 

@@ -1,0 +1,378 @@
+"""The policy registry: names, spec strings and entry points, resolved to policy objects.
+
+A *policy spec* names a policy with its options wherever crnsim accepts a policy
+(``simulate(policy=...)``, ``Grid(policies=[...])``, sweep files, ``crnsim run --policy``)::
+
+    spec     := name [":" options]              a registered policy: "ucb", "ucb:c=2,reward=mean"
+              | module ":" attr [":" options]   an import path: "mypkg.policies:Oldest",
+                                                "mymod:MyPolicy:k=3"
+    options  := item ("," item)*
+    item     := key "=" value
+              | word                            first item only, for a policy with a short
+                                                option: "aoi:coverage" = "aoi:method=coverage"
+    value    := true | false | an int | a float | 'quoted' | "quoted" | any other text (a str)
+
+Names and option keys are case-insensitive; values and import paths are not. A head (the
+text before the first colon) that is a registered name is that policy; any other head is a
+module to import, and ``attr`` (dotted) is looked up in it: a class or zero-argument factory
+(called with the options as keyword arguments) or a policy object (taken as is; no options).
+
+Third-party packages register policies through the entry-point group ``crnsim.policies``:
+each entry point's name is the policy's name and its object the factory, e.g. in
+``pyproject.toml``::
+
+    [project.entry-points."crnsim.policies"]
+    oldest = "mypkg.policies:Oldest"
+
+Entry points are read when a name is not registered here, and loaded only when used.
+Names registered in this process (the built-ins first) take precedence over entry points.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib.metadata import EntryPoint, entry_points
+from typing import Any
+
+from crnsim.errors import ConfigError
+
+#: The entry-point group third-party packages register their policies in.
+ENTRY_POINT_GROUP = "crnsim.policies"
+
+_NAME = re.compile(r"^[a-z][a-z0-9_-]*$")
+_INT = re.compile(r"^[+-]?\d+$")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A registered policy: its name, its factory, and the option a bare word sets."""
+
+    name: str
+    factory: Callable[..., Any]
+    short: str | None = None
+
+
+_REGISTRY: dict[str, Entry] = {}
+_LOADED: dict[tuple[str, str], Entry] = {}  # entry points loaded: (name, value) -> Entry
+
+
+def register(
+    name: str, factory: Callable[..., Any], *, short: str | None = None, replace: bool = False
+) -> None:
+    """Register ``factory`` under ``name`` (case-insensitive).
+
+    Parameters
+    ----------
+    name
+        Letters, digits, ``-`` and ``_``, starting with a letter (no ``:``, ``.`` or ``,``).
+    factory
+        A policy class, or any callable that returns a policy; called with the spec's options
+        as keyword arguments. If the result has a ``validate()`` method, it is called.
+    short
+        The option a bare word after the colon sets (``aoi:coverage`` sets ``method``).
+    replace
+        Allow replacing a different factory already registered under ``name``.
+
+    Raises
+    ------
+    ConfigError
+        A malformed name, or a name already taken by another factory.
+    """
+    key = name.lower() if isinstance(name, str) else ""
+    if not _NAME.match(key):
+        raise ConfigError(
+            f"policy name {name!r}: use letters, digits, '-' and '_', starting with a letter"
+        )
+    if not callable(factory):
+        raise ConfigError(f"policy {name!r}: the factory {factory!r} is not callable")
+    old = _REGISTRY.get(key)
+    if old is not None and old.factory is not factory and not replace:
+        raise ConfigError(f"policy {name!r} is already registered (pass replace=True)")
+    _REGISTRY[key] = Entry(key, factory, short)
+
+
+def _entry_points() -> dict[str, EntryPoint]:
+    """The group's entry points by lower-case name (the first one of each name counts)."""
+    found: dict[str, EntryPoint] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        found.setdefault(ep.name.lower(), ep)
+    return found
+
+
+def available() -> list[str]:
+    """Names of every policy: the registered ones in order, then entry points, sorted.
+
+    Entry points are listed, not loaded.
+    """
+    names = list(_REGISTRY)
+    return names + sorted(set(_entry_points()) - set(names))
+
+
+def lookup(name: str) -> Entry:
+    """The registered policy ``name`` (case-insensitive), loading its entry point if needed.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name, or an entry point that cannot be loaded (naming it).
+    """
+    key = name.lower()
+    if key in _REGISTRY:
+        return _REGISTRY[key]
+    ep = _entry_points().get(key)
+    if ep is None:
+        raise ConfigError(f"unknown policy {name!r} (choose from {', '.join(available())})")
+    cached = _LOADED.get((key, ep.value))
+    if cached is not None:
+        return cached
+    try:
+        factory = ep.load()
+    except Exception as exc:
+        raise ConfigError(
+            f"policy {name!r}: entry point {ep.name} = {ep.value!r} (group {ENTRY_POINT_GROUP}) "
+            f"cannot be loaded: {_one_line(exc)}"
+        ) from None
+    if not callable(factory):
+        raise ConfigError(
+            f"policy {name!r}: entry point {ep.name} = {ep.value!r} is not a policy factory"
+        )
+    entry = Entry(key, factory, getattr(factory, "short_option", None))
+    _LOADED[(key, ep.value)] = entry
+    return entry
+
+
+def registered_name(factory: object) -> str | None:
+    """The name ``factory`` is registered (or was loaded) under, or None."""
+    for entry in (*_REGISTRY.values(), *_LOADED.values()):
+        if entry.factory is factory:
+            return entry.name
+    return None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def parse_value(text: str) -> Any:
+    """An option value: ``true``/``false``, an int, a float, a quoted or bare string."""
+    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
+        return text[1:-1]
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if _INT.match(text):
+        return int(text)
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def format_value(value: Any) -> str:
+    """The spec text of an option value; :func:`parse_value` reads it back."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
+        return str(int(value))
+    if isinstance(value, str):
+        plain = value and not set(value) & set(",=:'\" ") and parse_value(value) == value
+        return value if plain else repr(value)
+    return repr(value)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A parsed spec string: a registered ``name`` or an import ``path``, and options."""
+
+    text: str
+    name: str | None
+    path: tuple[str, str] | None
+    options: dict[str, Any]
+    bare: str | None = None  # a bare first word, for the policy's short option
+
+
+def parse_spec(text: str) -> Spec:
+    """Split a spec string (see the module doc); raise ConfigError naming it if malformed."""
+    spec = text.strip()
+
+    def bad(msg: str) -> ConfigError:
+        return ConfigError(f"policy {text!r}: {msg}")
+
+    head, sep, rest = spec.partition(":")
+    if not head:
+        raise bad("empty policy name")
+    if head.lower() in _REGISTRY or head.lower() in _entry_points() or not sep:
+        name, path, opts = head, None, rest
+        if sep and not rest:
+            raise bad("nothing after ':'")
+    else:
+        attr, _, opts = rest.partition(":")
+        if not attr:
+            raise bad(f"{head!r} is not a registered policy; an import path needs module:attr")
+        name, path = None, (head, attr)
+    options: dict[str, Any] = {}
+    bare = None
+    items = [s.strip() for s in opts.split(",")] if opts else []
+    for k, item in enumerate(items):
+        key, eq, value = item.partition("=")
+        key = key.strip().lower()
+        if not eq:
+            if k or not key:
+                raise bad(f"option {item!r} must be key=value")
+            bare = item
+            continue
+        if not key.isidentifier():
+            raise bad(f"bad option name {key!r}")
+        if key in options:
+            raise bad(f"option {key!r} given twice")
+        options[key] = parse_value(value.strip())
+    return Spec(spec, name, path, options, bare)
+
+
+def _accepted(factory: Callable[..., Any]) -> tuple[str, ...] | None:
+    """Keyword options ``factory`` accepts, or None if it takes ``**kwargs`` (or is opaque)."""
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return None
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return tuple(p.name for p in params if p.kind in kinds)
+
+
+def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> Any:
+    """Call ``factory(**options)``, validate the result and check that it is a policy.
+
+    ``label`` names the policy in every error (a ConfigError of one line).
+    """
+    accepted = _accepted(factory)
+    if accepted is not None:
+        for key in options:
+            if key not in accepted:
+                hint = f"choose from {', '.join(accepted)}" if accepted else "it takes none"
+                raise ConfigError(f"unknown option {key!r} for policy {label!r} ({hint})")
+    try:
+        policy = factory(**options)
+    except ConfigError as exc:
+        raise _named(exc, label) from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+    return check_is_policy(policy, label)
+
+
+def check_is_policy(policy: Any, label: str) -> Any:
+    """Raise ConfigError naming ``label`` unless ``policy`` has a ``select`` method; validate."""
+    if isinstance(policy, type) or not callable(getattr(policy, "select", None)):
+        raise ConfigError(
+            f"policy {label!r}: {type(policy).__name__} object has no select(view, rng) method"
+        )
+    validate = getattr(policy, "validate", None)
+    if callable(validate):
+        try:
+            validate()
+        except ConfigError as exc:
+            raise _named(exc, label) from None
+    return policy
+
+
+def _named(exc: ConfigError, label: str) -> ConfigError:
+    """``exc`` with the policy's label in front, unless its message names it already."""
+    text = str(exc)
+    return exc if repr(label) in text else ConfigError(f"policy {label!r}: {text}")
+
+
+def _import(module: str, attr: str, text: str) -> Any:
+    try:
+        obj: Any = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and module.startswith(exc.name):
+            raise ConfigError(
+                f"unknown policy {text!r}: {module!r} is neither a registered policy "
+                f"({', '.join(available())}) nor an importable module"
+            ) from None
+        raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
+    except Exception as exc:
+        raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ConfigError(f"policy {text!r}: module {module} has no {attr!r}") from None
+    return obj
+
+
+def from_spec(spec: Spec) -> Any:
+    """The policy a parsed spec names (see :func:`resolve`)."""
+    options = dict(spec.options)
+    if spec.name is not None:
+        entry = lookup(spec.name)
+        if spec.bare is not None:
+            if entry.short is None:
+                raise ConfigError(
+                    f"policy {spec.text!r}: {entry.name!r} takes no bare option "
+                    f"{spec.bare!r}; use key=value"
+                )
+            if entry.short in options:
+                raise ConfigError(f"policy {spec.text!r}: option {entry.short!r} given twice")
+            options = {entry.short: spec.bare, **options}
+        return build(entry.factory, options, spec.text)
+    module, attr = spec.path or ("", "")
+    if spec.bare is not None:
+        raise ConfigError(f"policy {spec.text!r}: option {spec.bare!r} must be key=value")
+    obj = _import(module, attr, spec.text)
+    if not isinstance(obj, type) and callable(getattr(obj, "select", None)):
+        if options:
+            raise ConfigError(f"policy {spec.text!r}: {attr} is a policy object: no options")
+        return check_is_policy(obj, spec.text)
+    if not callable(obj):
+        raise ConfigError(f"policy {spec.text!r}: {attr} is neither a policy nor a factory")
+    return build(obj, options, spec.text)
+
+
+def resolve(spec: Any) -> Any:
+    """A policy object from a spec string, a policy object, a policy class or a factory.
+
+    A policy object (anything with ``select``) is returned as is; a class or zero-argument
+    factory is called; a string is parsed as in the module doc.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the bad spec: an unknown name or option, a bad value, an
+        unimportable path, an object without ``select``.
+    """
+    if isinstance(spec, str):
+        return from_spec(parse_spec(spec))
+    if isinstance(spec, type) or (callable(spec) and not hasattr(spec, "select")):
+        return build(spec, {}, label(spec))
+    return check_is_policy(spec, label(spec))
+
+
+def label(policy: Any) -> str:
+    """The name results give ``policy``: its ``policy`` column and its resume fingerprint.
+
+    A spec string is its own label (stripped). A policy object is labelled by its ``name``
+    attribute if that is a string (built-in policies and :class:`BasePolicy` subclasses name
+    themselves by their spec, e.g. ``ucb:c=2,reward=mean``), else by the import path of its
+    class, ``module:Class``. A class or factory is labelled by its registered name, else by
+    its import path ``module:qualname``.
+    """
+    if isinstance(policy, str):
+        return policy.strip()
+    if not isinstance(policy, type):
+        name = getattr(policy, "name", None)
+        if isinstance(name, str) and hasattr(policy, "select"):
+            return name
+    target = policy if isinstance(policy, type) or not hasattr(policy, "select") else type(policy)
+    registered = registered_name(target)
+    if registered is not None:
+        return registered
+    module = getattr(target, "__module__", None) or "?"
+    qualname = getattr(target, "__qualname__", None) or type(target).__name__
+    return f"{module}:{qualname}"
