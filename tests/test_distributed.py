@@ -16,6 +16,9 @@ from crnsim.experiments import dask as crn_dask
 
 runner = CliRunner()
 
+#: Why a test skips on a core install (the suite also runs without the extra, in CI).
+NEEDS_DASK = "needs the extra crnsim[distributed] (dask.distributed is not installed)"
+
 
 def small_grid(runs=4, n_cpi=250):
     return Grid(
@@ -28,7 +31,7 @@ def small_grid(runs=4, n_cpi=250):
 
 
 def local_cluster(n_workers=2):
-    distributed = pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed", reason=NEEDS_DASK)
     return distributed.LocalCluster(
         n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
     )
@@ -60,7 +63,7 @@ def test_dask_without_the_extra_is_a_config_error(monkeypatch, tmp_path):
 
 
 def test_dask_local_cluster_of_2_equals_1_local_worker():
-    pytest.importorskip("distributed")
+    pytest.importorskip("distributed", reason=NEEDS_DASK)
     serial = run_grid(small_grid(), workers=1, progress=False)
     dask2 = run_grid(small_grid(), backend="dask", workers=2, progress=False)
     pd.testing.assert_frame_equal(serial, dask2)
@@ -116,7 +119,7 @@ def test_cli_sweep_on_a_scheduler_writes_the_local_table(scheduler, tmp_path):
 
 
 def test_an_unreachable_scheduler_is_one_line_exit_2(monkeypatch, tmp_path):
-    pytest.importorskip("distributed")
+    pytest.importorskip("distributed", reason=NEEDS_DASK)
     monkeypatch.setattr(crn_dask, "CONNECT_TIMEOUT", 1.0)
     sweep = tmp_path / "s.toml"
     sweep.write_text("runs = 1\n[scenario]\nn_cpi = 100\n")
@@ -172,7 +175,7 @@ def test_workers_with_other_versions_are_refused():
 
 @pytest.mark.slow
 def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed", reason=NEEDS_DASK)
     grid = small_grid(runs=60, n_cpi=1500)  # 60 tasks of 4 fusion-center runs each
     names = sorted(t.name for t in make_tasks(grid))
     seen: list[str] = []

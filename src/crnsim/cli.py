@@ -71,7 +71,7 @@ def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
 def summary_table(title: str, rows: dict[str, dict[str, float]], note: str | None = None) -> Table:
     """A rich table of summaries, one row per label."""
     table = Table(title=title, caption=note)
-    table.add_column("policy", overflow="fold")
+    table.add_column("policy", overflow="fold")  # a long spec wraps, never cut
     cols = [
         ("mean_error", "mean error (m)", "{:.2f}"),
         ("frac_under_5m", "tracks < 5 m", "{:.1%}"),

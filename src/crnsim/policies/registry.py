@@ -204,14 +204,16 @@ def parse_spec(text: str) -> Spec:
         return ConfigError(f"policy {text!r}: {msg}")
 
     head, sep, rest = spec.partition(":")
+    head = head.strip()
     if not head:
         raise bad("empty policy name")
     if head.lower() in _REGISTRY or head.lower() in _entry_points() or not sep:
         name, path, opts = head, None, rest
-        if sep and not rest:
+        if sep and not rest.strip():
             raise bad("nothing after ':'")
     else:
         attr, _, opts = rest.partition(":")
+        attr = attr.strip()
         if not attr:
             raise bad(f"{head!r} is not a registered policy; an import path needs module:attr")
         name, path = None, (head, attr)

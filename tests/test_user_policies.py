@@ -1,0 +1,207 @@
+"""A user's policy everywhere a policy is accepted: Grid, run_grid on workers, sweep files and
+``crnsim run --policy``, from the user's own module."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+import crnsim
+from crnsim.errors import ConfigError
+from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
+from crnsim.policies import UCB
+from tests.policies import user_policies
+
+USER_MODULE = Path(user_policies.__file__)
+
+
+@pytest.fixture
+def mymod(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """The user's module ``mymod`` (tests/policies/user_policies.py) on sys.path and PYTHONPATH."""
+    site = tmp_path / "user"
+    site.mkdir()
+    shutil.copy(USER_MODULE, site / "mymod.py")
+    monkeypatch.syspath_prepend(str(site))
+    path = os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    monkeypatch.setenv("PYTHONPATH", path)
+    import mymod
+
+    yield mymod
+    sys.modules.pop("mymod", None)
+
+
+def crnsim_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "crnsim", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env={**os.environ, "COLUMNS": "80"},
+        check=False,
+    )
+
+
+def grid(policies, runs=3, **kw) -> Grid:
+    return Grid(
+        crnsim.Scenario(n_cpi=200),
+        [{"capacity": 2}, {"capacity": 4}],
+        policies,
+        runs=runs,
+        seed=11,
+        **kw,
+    )
+
+
+def test_specs_objects_classes_and_factories_in_one_grid(mymod) -> None:
+    policies = [
+        "ucb:c=2",
+        UCB(c=0.5, reward="mean"),
+        mymod.FirstAvailable,
+        mymod.FirstAvailable(skip=2),
+        "mymod:LeastPolled",
+    ]
+    table = run_grid(grid(policies), workers=1, progress=False)
+    assert list(dict.fromkeys(table["policy"])) == [
+        "ucb:c=2",
+        "ucb:c=0.5,reward=mean",
+        "mymod:FirstAvailable",
+        "mymod:FirstAvailable:skip=2",
+        "mymod:LeastPolled",
+    ]
+    row = table[(table.policy == "mymod:FirstAvailable:skip=2") & (table.capacity == 4)].iloc[1]
+    sc = crnsim.Scenario(n_cpi=200, capacity=4)
+    res = crnsim.simulate(sc, "mymod:FirstAvailable:skip=2", seed=int(row.seed))
+    assert res.summary()["mean_error"] == row.mean_error
+
+
+def test_state_never_passes_from_one_run_to_the_next(mymod) -> None:
+    """One object without reset() serves every run: each run starts from a copy of it."""
+    shared = mymod.LeastPolledNoReset()
+    table = run_grid(grid([shared], runs=3), workers=1, progress=False)
+    assert not hasattr(shared, "counts_")  # the grid's object itself never ran
+    for _, row in table.iterrows():
+        sc = crnsim.Scenario(n_cpi=200, capacity=int(row.capacity))
+        fresh = crnsim.simulate(sc, mymod.LeastPolledNoReset(), seed=int(row.seed))
+        assert fresh.summary()["mean_error"] == row.mean_error
+
+
+def test_two_workers_run_a_user_class_as_one_does(mymod) -> None:
+    g = grid([mymod.LeastPolled, mymod.FirstAvailable(skip=1), "random"], runs=4)
+    serial = run_grid(g, workers=1, progress=False)
+    parallel = run_grid(g, workers=2, progress=False, block_tasks=1)
+    pd.testing.assert_frame_equal(serial, parallel)
+    assert set(serial.policy) == {"mymod:LeastPolled", "mymod:FirstAvailable:skip=1", "random"}
+
+
+def test_labels_and_the_resume_fingerprint(mymod) -> None:
+    assert grid([mymod.FirstAvailable(skip=1)]).fingerprint() == (
+        grid([mymod.FirstAvailable(skip=1)]).fingerprint()
+    )
+    assert grid([mymod.FirstAvailable(skip=1)]).fingerprint() != (
+        grid([mymod.FirstAvailable(skip=2)]).fingerprint()
+    )
+    assert grid(["ucb"]).fingerprint() != grid([UCB]).fingerprint()  # a string or a class
+    g = grid([mymod.LeastPolledNoReset(), mymod.LeastPolledNoReset()])
+    g.validate()  # the same policy twice: run once
+    assert len({m[2] for t in make_tasks(g) for m in t.members}) == 1
+    a, b = mymod.LeastPolledNoReset(), mymod.LeastPolledNoReset()
+    b.counts_ = [1]
+    with pytest.raises(ConfigError, match="two different policies share the label"):
+        grid([a, b]).validate()
+    with pytest.raises(ConfigError, match="share the label 'ucb'"):
+        grid(["ucb", UCB]).validate()
+
+
+def test_a_policy_that_cannot_be_pickled_is_refused_before_any_work(tmp_path) -> None:
+    g = grid([lambda: user_policies.FirstAvailable()], runs=2)
+    assert len(run_grid(g, workers=1, progress=False)) == 4  # in this process: fine
+    out = tmp_path / "o"
+    with pytest.raises(ConfigError, match="cannot be pickled"):
+        run_grid(g, workers=2, progress=False)
+    with pytest.raises(ConfigError, match="cannot be pickled"):
+        run_grid(g, workers=1, out=out, progress=False)  # the store's fingerprint
+    assert not out.exists()
+
+
+def test_a_bad_policy_in_a_grid_is_named() -> None:
+    with pytest.raises(ConfigError, match="'ucb:c=-2'"):
+        run_grid(grid(["aoi", "ucb:c=-2"]), workers=1, progress=False)
+    with pytest.raises(ConfigError, match="has no select"):
+        run_grid(grid([object()]), workers=1, progress=False)
+
+
+def test_a_sweep_file_with_a_user_policy_and_ucb_c_2(mymod, tmp_path: Path) -> None:
+    sweep = tmp_path / "s.toml"
+    sweep.write_text(
+        'runs = 2\nseed = 4\npolicies = ["mymod:FirstAvailable:skip=1", "ucb:c=2", "AoI"]\n'
+        "[scenario]\nn_cpi = 150\n[grid]\ncapacity = [2, 5]\n"
+    )
+    g = load_sweep(sweep)
+    assert g.policies == ["mymod:FirstAvailable:skip=1", "ucb:c=2", "AoI"]
+    res = crnsim_cli(
+        "sweep", str(sweep), "--out", str(tmp_path / "o"), "--workers", "2", cwd=tmp_path
+    )
+    assert res.returncode == 0, res.stderr
+    runs = pd.read_parquet(tmp_path / "o" / "runs.parquet")
+    assert list(dict.fromkeys(runs.policy)) == ["mymod:FirstAvailable:skip=1", "ucb:c=2", "AoI"]
+    pd.testing.assert_frame_equal(
+        runs.reset_index(drop=True),
+        run_grid(g, workers=1, progress=False)[list(runs.columns)],
+    )
+
+
+def test_a_bad_policy_in_a_sweep_file_is_exit_2(tmp_path: Path) -> None:
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('runs = 1\npolicies = ["ucb:c=2", "nosuchmod:Policy"]\n')
+    res = crnsim_cli("sweep", str(sweep), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert res.returncode == 2
+    message = res.stderr.strip()
+    assert "\n" not in message and "Traceback" not in message
+    assert "field 'policies'" in message and "'nosuchmod:Policy'" in message
+    assert not (tmp_path / "o").exists()
+
+
+def test_crnsim_run_with_a_policy_from_the_users_module(mymod, tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    res = crnsim_cli(
+        "run", "--policy", "mymod:FirstAvailable", "--n-cpi", "200", "--out", str(out), cwd=tmp_path
+    )
+    assert res.returncode == 0, res.stderr
+    assert "mymod:" in res.stdout  # the label, folded in its column at 80 columns
+    meta = json.loads((out / "scenario.json").read_text())
+    assert meta["policy"] == "mymod:FirstAvailable"
+    expected = crnsim.simulate(crnsim.Scenario(n_cpi=200), mymod.FirstAvailable(), seed=0)
+    assert meta["summary"]["mean_error"] == pytest.approx(expected.summary()["mean_error"])
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--policy", "mymod:Nope"], "module mymod has no 'Nope'"),
+        (["--policy", "ucb:c=2", "--exploration", "3"], "--exploration and the option 'c'"),
+        (["--policy", "mymod:FirstAvailable", "--method", "coverage"], "--method applies only"),
+        (["--policy", "aoi:coverage", "--reward", "mean"], "--reward applies only to policy"),
+    ],
+)
+def test_crnsim_run_refuses_a_bad_policy(mymod, tmp_path: Path, args, needle) -> None:
+    res = crnsim_cli("run", "--n-cpi", "100", *args, cwd=tmp_path)
+    assert res.returncode == 2, res.stdout
+    message = res.stderr.strip()
+    assert needle in message and "\n" not in message
+
+
+def test_the_option_sugar_of_crnsim_run(tmp_path: Path) -> None:
+    from crnsim.cli import policy_from_options
+
+    ucb = policy_from_options("UCB", reward="mean", exploration=2.0)
+    assert ucb.name == "ucb:c=2,reward=mean"
+    aoi = policy_from_options("aoi:coverage", age="incremented")
+    assert aoi.name == "aoi:method=coverage,age=incremented"
+    assert policy_from_options("aoi", method="additive").name == "aoi:method=additive"
