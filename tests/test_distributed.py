@@ -221,3 +221,22 @@ def test_sweep_file_and_grid_agree_on_the_dask_backend(tmp_path, scheduler):
     grid = load_sweep(sweep)  # two networks: tasks of different groups
     got = run_grid(grid, scheduler=scheduler, progress=False, block_tasks=3)
     pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+
+
+def test_user_policies_run_on_dask_workers_as_locally(scheduler):
+    from tests.policies import user_policies
+
+    grid = Grid(
+        crnsim.Scenario(n_cpi=150),
+        [{"capacity": 3}],
+        [user_policies.LeastPolled, user_policies.FirstAvailable(skip=1), "ucb:c=2"],
+        runs=3,
+        seed=2,
+    )
+    got = run_grid(grid, scheduler=scheduler, progress=False, block_tasks=1)
+    pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+    assert list(dict.fromkeys(got.policy)) == [
+        "tests.policies.user_policies:LeastPolled",
+        "tests.policies.user_policies:FirstAvailable:skip=1",
+        "ucb:c=2",
+    ]

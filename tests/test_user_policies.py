@@ -12,8 +12,10 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from typer.testing import CliRunner
 
 import crnsim
+from crnsim.cli import app
 from crnsim.errors import ConfigError
 from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
 from crnsim.policies import UCB
@@ -190,10 +192,10 @@ def test_crnsim_run_with_a_policy_from_the_users_module(mymod, tmp_path: Path) -
         (["--policy", "aoi:coverage", "--reward", "mean"], "--reward applies only to policy"),
     ],
 )
-def test_crnsim_run_refuses_a_bad_policy(mymod, tmp_path: Path, args, needle) -> None:
-    res = crnsim_cli("run", "--n-cpi", "100", *args, cwd=tmp_path)
-    assert res.returncode == 2, res.stdout
-    message = res.stderr.strip()
+def test_crnsim_run_refuses_a_bad_policy(mymod, args, needle) -> None:
+    res = CliRunner().invoke(app, ["run", "--n-cpi", "100", *args])
+    assert res.exit_code == 2, res.output
+    message = res.output.strip()
     assert needle in message and "\n" not in message
 
 

@@ -21,7 +21,7 @@ from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
 from crnsim.policies import POLICY_NAMES
 from crnsim.policies import label as policy_label
-from crnsim.policies.registry import from_spec, parse_spec
+from crnsim.policies.registry import from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
 
 app = typer.Typer(
@@ -100,8 +100,9 @@ def policy_from_options(
     parsed = parse_spec(spec)
     name = (parsed.name or "").lower()
     options, bare = dict(parsed.options), parsed.bare
-    if bare is not None and name == "aoi":  # aoi:coverage, the short form of method=coverage
-        options, bare = {"method": bare, **options}, None
+    short = lookup(name).short if parsed.name is not None else None
+    if bare is not None and short is not None:  # aoi:coverage, short for method=coverage
+        options, bare = {short: bare, **options}, None
     given = False
     for flag, key, value, owner in (
         ("--method", "method", method, "aoi"),
@@ -113,7 +114,7 @@ def policy_from_options(
             continue
         if name != owner:
             raise ConfigError(f"{flag} applies only to policy {owner!r}, not {spec!r}")
-        if key in options:
+        if key in {k.lower() for k in options}:
             raise ConfigError(f"{flag} and the option {key!r} of --policy {spec!r}: give one")
         options[key] = value
         given = True

@@ -253,6 +253,7 @@ def test_a_registered_name_wins_over_an_entry_point(clean_registry, tmp_path, mo
         ("aoi:coverage,hungarian", "'hungarian' must be key=value"),
         ("ucb:c=1,c=2", "'c' given twice"),
         ("aoi:coverage,method=additive", "'method' given twice"),
+        ("ucb:c=1,C=2", "'C' given twice"),
         ("ucb:", "nothing after ':'"),
         (":x", "empty policy name"),
         ("ucb:2c=1", "bad option name"),
@@ -316,3 +317,20 @@ def test_spec_module_doc_example() -> None:
     for spec in ("ucb", "ucb:c=2,reward=mean", "aoi:coverage", "aoi:method=coverage"):
         assert f'"{spec}"' in doc
         resolve(spec)
+
+
+def test_a_class_attribute_name_labels_class_and_object() -> None:
+    class Named(user_policies.FirstAvailable):
+        name = "first-available"
+
+    assert label(Named) == label(Named(skip=3)) == "first-available"
+
+
+def test_option_keys_match_parameters_in_any_case() -> None:
+    class Camel(user_policies.FirstAvailable):
+        def __init__(self, maxAge: int = 1) -> None:  # a user's camelCase
+            self.maxAge = maxAge
+
+    assert resolve(Camel).maxAge == 1
+    assert registry.build(Camel, {"MAXAGE": 4}, "camel").maxAge == 4
+    assert registry.build(Camel, {"maxAge": 5}, "camel").maxAge == 5

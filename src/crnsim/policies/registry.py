@@ -12,7 +12,8 @@ A *policy spec* names a policy with its options wherever crnsim accepts a policy
                                                 option: "aoi:coverage" = "aoi:method=coverage"
     value    := true | false | an int | a float | 'quoted' | "quoted" | any other text (a str)
 
-Names and option keys are case-insensitive; values and import paths are not. A head (the
+Names and option keys are case-insensitive (a key matches the factory's parameter of that
+name in any case); values and import paths are not. A head (the
 text before the first colon) that is a registered name is that policy; any other head is a
 module to import, and ``attr`` (dotted) is looked up in it: a class or zero-argument factory
 (called with the options as keyword arguments) or a policy object (taken as is; no options).
@@ -140,7 +141,7 @@ def lookup(name: str) -> Entry:
         raise ConfigError(
             f"policy {name!r}: entry point {ep.name} = {ep.value!r} is not a policy factory"
         )
-    entry = Entry(key, factory, getattr(factory, "short_option", None))
+    entry = Entry(key, factory)
     _LOADED[(key, ep.value)] = entry
     return entry
 
@@ -222,7 +223,7 @@ def parse_spec(text: str) -> Spec:
     items = [s.strip() for s in opts.split(",")] if opts else []
     for k, item in enumerate(items):
         key, eq, value = item.partition("=")
-        key = key.strip().lower()
+        key = key.strip()
         if not eq:
             if k or not key:
                 raise bad(f"option {item!r} must be key=value")
@@ -230,7 +231,7 @@ def parse_spec(text: str) -> Spec:
             continue
         if not key.isidentifier():
             raise bad(f"bad option name {key!r}")
-        if key in options:
+        if key.lower() in {k.lower() for k in options}:
             raise bad(f"option {key!r} given twice")
         options[key] = parse_value(value.strip())
     return Spec(spec, name, path, options, bare)
@@ -255,10 +256,14 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
     """
     accepted = _accepted(factory)
     if accepted is not None:
-        for key in options:
-            if key not in accepted:
+        by_lower = {name.lower(): name for name in accepted}
+        named = {}
+        for key, value in options.items():
+            if key not in accepted and key.lower() not in by_lower:
                 hint = f"choose from {', '.join(accepted)}" if accepted else "it takes none"
                 raise ConfigError(f"unknown option {key!r} for policy {label!r} ({hint})")
+            named[key if key in accepted else by_lower[key.lower()]] = value
+        options = named
     try:
         policy = factory(**options)
     except ConfigError as exc:
@@ -320,7 +325,7 @@ def from_spec(spec: Spec) -> Any:
                     f"policy {spec.text!r}: {entry.name!r} takes no bare option "
                     f"{spec.bare!r}; use key=value"
                 )
-            if entry.short in options:
+            if entry.short in {k.lower() for k in options}:
                 raise ConfigError(f"policy {spec.text!r}: option {entry.short!r} given twice")
             options = {entry.short: spec.bare, **options}
         return build(entry.factory, options, spec.text)
@@ -362,8 +367,9 @@ def label(policy: Any) -> str:
     A spec string is its own label (stripped). A policy object is labelled by its ``name``
     attribute if that is a string (built-in policies and :class:`BasePolicy` subclasses name
     themselves by their spec, e.g. ``ucb:c=2,reward=mean``), else by the import path of its
-    class, ``module:Class``. A class or factory is labelled by its registered name, else by
-    its import path ``module:qualname``.
+    class, ``module:Class``. A class or factory is labelled by its ``name`` if that is a
+    string (a class attribute), else by its registered name, else by its import path
+    ``module:qualname``.
     """
     if isinstance(policy, str):
         return policy.strip()
@@ -372,6 +378,8 @@ def label(policy: Any) -> str:
         if isinstance(name, str) and hasattr(policy, "select"):
             return name
     target = policy if isinstance(policy, type) or not hasattr(policy, "select") else type(policy)
+    if isinstance(getattr(target, "name", None), str):  # a class attribute name = "..."
+        return str(target.name)
     registered = registered_name(target)
     if registered is not None:
         return registered
