@@ -206,3 +206,15 @@ def test_policy_error_is_raised_under_python_dash_O(tmp_path) -> None:
     assert len(lines) == 2
     assert "expected capacity" in lines[0]
     assert "misspelled 'observe'" in lines[1]
+
+
+def test_active_hook_skips_the_inherited_no_ops() -> None:
+    from crnsim.policies.base import active_hook
+
+    assert active_hook(First(), "observe") is None and active_hook(First(), "reset") is None
+    learner = user_policies.LeastPolled()
+    assert active_hook(learner, "observe") == learner.observe
+    assert active_hook(learner, "reset") == learner.reset
+    plain = user_policies.LeastPolledNoReset()
+    assert active_hook(plain, "observe") == plain.observe
+    assert active_hook(plain, "reset") is None

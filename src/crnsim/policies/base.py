@@ -250,6 +250,15 @@ class BasePolicy(abc.ABC):
         return f"{head}:{','.join(changed)}" if changed else head
 
 
+def active_hook(policy: object, hook: str) -> Any:
+    """``policy``'s bound ``reset`` or ``observe``, or None if it has none or only inherits
+    :class:`BasePolicy`'s no-op (so an engine need not build reports nobody reads)."""
+    method = getattr(policy, hook, None)
+    if method is None or getattr(type(policy), hook, None) is getattr(BasePolicy, hook):
+        return None
+    return method
+
+
 def _same(a: object, b: object) -> bool:
     """Whether a hyperparameter equals its default (``True`` is not ``1`` here)."""
     if isinstance(a, bool) != isinstance(b, bool):
