@@ -259,7 +259,8 @@ def run_grid(
     Returns
     -------
     DataFrame
-        Columns: the grid's point fields, ``policy``, ``run``, ``seed``, the METRICS,
+        Columns: the grid's point fields, ``policy`` (each policy's label, see
+        :class:`~crnsim.experiments.grid.Grid`), ``run``, ``seed``, the METRICS,
         ``n_periods`` and the per-run curves ``ecdf`` (at THRESHOLDS) and ``*_t``. The same
         for every backend, number of workers and block size.
     """
