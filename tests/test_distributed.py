@@ -9,12 +9,15 @@ import pytest
 from typer.testing import CliRunner
 
 import crnsim
-from crnsim import distributed as crn_dask
 from crnsim.cli import app
 from crnsim.errors import ConfigError
 from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
+from crnsim.experiments import dask as crn_dask
 
 runner = CliRunner()
+
+#: Why a test skips on a core install (the suite also runs without the extra, in CI).
+NEEDS_DASK = "needs the extra crnsim[distributed] (dask.distributed is not installed)"
 
 
 def small_grid(runs=4, n_cpi=250):
@@ -28,7 +31,7 @@ def small_grid(runs=4, n_cpi=250):
 
 
 def local_cluster(n_workers=2):
-    distributed = pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed", reason=NEEDS_DASK)
     return distributed.LocalCluster(
         n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=":0"
     )
@@ -43,7 +46,8 @@ def scheduler():
 
 def test_local_backend_imports_no_dask():
     code = (
-        "import sys; import crnsim.cli, crnsim.experiments, crnsim.sweep, crnsim.reproduce; "
+        "import sys; import crnsim.cli, crnsim.experiments, crnsim.experiments.sweep; "
+        "import crnsim.reproduce; "
         "assert not {'dask', 'distributed'} & set(sys.modules), 'dask imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -59,14 +63,14 @@ def test_dask_without_the_extra_is_a_config_error(monkeypatch, tmp_path):
 
 
 def test_dask_local_cluster_of_2_equals_1_local_worker():
-    pytest.importorskip("distributed")
+    pytest.importorskip("distributed", reason=NEEDS_DASK)
     serial = run_grid(small_grid(), workers=1, progress=False)
     dask2 = run_grid(small_grid(), backend="dask", workers=2, progress=False)
     pd.testing.assert_frame_equal(serial, dask2)
 
 
 def test_a_scheduler_fills_the_store_that_resume_reads(scheduler, tmp_path, monkeypatch):
-    from crnsim import experiments
+    from crnsim.experiments import runner as experiments
 
     advanced = []
     monkeypatch.setattr(experiments.Progress, "advance", lambda self, n=1: advanced.append(n))
@@ -115,7 +119,7 @@ def test_cli_sweep_on_a_scheduler_writes_the_local_table(scheduler, tmp_path):
 
 
 def test_an_unreachable_scheduler_is_one_line_exit_2(monkeypatch, tmp_path):
-    pytest.importorskip("distributed")
+    pytest.importorskip("distributed", reason=NEEDS_DASK)
     monkeypatch.setattr(crn_dask, "CONNECT_TIMEOUT", 1.0)
     sweep = tmp_path / "s.toml"
     sweep.write_text("runs = 1\n[scenario]\nn_cpi = 100\n")
@@ -171,7 +175,7 @@ def test_workers_with_other_versions_are_refused():
 
 @pytest.mark.slow
 def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed", reason=NEEDS_DASK)
     grid = small_grid(runs=60, n_cpi=1500)  # 60 tasks of 4 fusion-center runs each
     names = sorted(t.name for t in make_tasks(grid))
     seen: list[str] = []
@@ -217,3 +221,22 @@ def test_sweep_file_and_grid_agree_on_the_dask_backend(tmp_path, scheduler):
     grid = load_sweep(sweep)  # two networks: tasks of different groups
     got = run_grid(grid, scheduler=scheduler, progress=False, block_tasks=3)
     pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+
+
+def test_user_policies_run_on_dask_workers_as_locally(scheduler):
+    from tests.policies import user_policies
+
+    grid = Grid(
+        crnsim.Scenario(n_cpi=150),
+        [{"capacity": 3}],
+        [user_policies.LeastPolled, user_policies.FirstAvailable(skip=1), "ucb:c=2"],
+        runs=3,
+        seed=2,
+    )
+    got = run_grid(grid, scheduler=scheduler, progress=False, block_tasks=1)
+    pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+    assert list(dict.fromkeys(got.policy)) == [
+        "tests.policies.user_policies:LeastPolled",
+        "tests.policies.user_policies:FirstAvailable:skip=1",
+        "ucb:c=2",
+    ]

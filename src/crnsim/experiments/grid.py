@@ -1,0 +1,294 @@
+"""The experiment: a grid of scenario points × policies × runs, cut into tasks.
+
+Every run r of a grid has one seed, derived from the root seed through the SeedSequence tree
+(``SeedSequence(root, spawn_key=(r,))``), shared by every point and policy: so all of them
+face the same targets and measurements (common random numbers), and the policy-independent
+network of a run is computed once and reused by every fusion-center configuration of it.
+Work is made of *tasks*, one per (network, run) (:func:`make_tasks`); a task's table depends
+on the task only. :mod:`crnsim.experiments.runner` runs them.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crnsim import __version__
+from crnsim.errors import ConfigError
+from crnsim.policies import label, resolve
+from crnsim.scenario import Scenario, read_toml
+from crnsim.simulation import FC_FIELDS
+
+#: Error thresholds (m) at which per-run ECDFs are stored: 0 to 60 m by 0.25 m.
+THRESHOLDS = np.round(np.arange(0.0, 60.0 + 1e-9, 0.25), 2)
+
+#: Summary metrics stored per run.
+METRICS = ("mean_error", "frac_under_5m", "mean_age", "mean_peak_age", "mean_missed")
+
+#: Per-run series stored per update period t = 1, 2, …
+SERIES = ("mean_age", "n_targets", "n_missed")
+
+
+def run_seed(root: int, run: int) -> int:
+    """The seed of run ``run`` of a grid with root seed ``root`` (fits in int64).
+
+    ``crnsim.simulate(scenario, policy, seed=run_seed(root, run))`` reproduces that run.
+    """
+    child = np.random.SeedSequence(root, spawn_key=(run,))
+    return int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+#: What ``Grid(policies=...)`` takes: a spec string (``"ucb:c=2"``), a policy object, a
+#: policy class or a zero-argument factory.
+PolicyLike = Any
+
+
+def policy_digest(policy: PolicyLike) -> str | None:
+    """A hash of a policy object, class or factory as pickled to workers; None for a spec.
+
+    Pickling an object stores its attributes (its hyperparameters) and the import path of its
+    class; a class or function pickles as its import path only.
+
+    Raises
+    ------
+    ConfigError
+        If it cannot be pickled (a lambda, a class defined inside a function, ...).
+    """
+    if isinstance(policy, str):
+        return None
+    try:
+        data = pickle.dumps(policy, protocol=4)
+    except Exception as exc:
+        raise ConfigError(
+            f"policy {label(policy)!r}: cannot be pickled to workers or fingerprinted "
+            f"({type(exc).__name__}: {exc}); define it at the top level of a module"
+        ) from None
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """An experiment: points (Scenario overrides) × policies × runs.
+
+    Attributes
+    ----------
+    base : Scenario
+        Fields fixed for the whole grid.
+    points : list of dict
+        Overrides of ``base``, one per grid point (e.g. ``[{"capacity": 2}, …]``).
+    policies : list
+        Policy specs (``"aoi"``, ``"aoi:coverage"``, ``"ucb:c=2,reward=mean"``,
+        ``"mypkg.policies:Oldest"``), policy objects, policy classes or zero-argument
+        factories. Each run gets a fresh policy: a deep copy of an object, a new call of a
+        class or factory. In the results each is named by its label
+        (:func:`crnsim.policies.label`): a spec by itself, an object by its ``name``, else by
+        ``module:Class``; two different policies may not share a label.
+    runs : int
+        Runs per (point, policy).
+    seed : int
+        The root seed.
+    pairs : list of (int, policy) or None
+        If given, only these (point index, policy) combinations are run, instead of the full
+        product (the paper's figures are a union of two grids).
+    """
+
+    base: Scenario
+    points: list[dict[str, Any]]
+    policies: list[PolicyLike]
+    runs: int
+    seed: int = 0
+    pairs: list[tuple[int, PolicyLike]] | None = None
+
+    def combos(self) -> list[tuple[int, PolicyLike]]:
+        """The (point index, policy) combinations to run, in a fixed order, each once."""
+        if self.pairs is not None:
+            pairs = list(self.pairs)
+        else:
+            pairs = [(i, p) for i in range(len(self.points)) for p in self.policies]
+        seen: dict[tuple[int, str], PolicyLike] = {}
+        for i, policy in pairs:
+            seen.setdefault((i, label(policy)), policy)
+        return [(i, policy) for (i, _), policy in seen.items()]
+
+    def scenario(self, i: int) -> Scenario:
+        """The validated Scenario of point ``i``."""
+        return self.base.replace(**self.points[i])
+
+    def validate(self) -> None:
+        """Raise ConfigError on a bad point, policy or run count, or a label two share."""
+        if self.runs < 1:
+            raise ConfigError(f"field 'runs': must be at least 1, got {self.runs}")
+        if not self.points:
+            raise ConfigError("field 'grid': no grid points")
+        for i in range(len(self.points)):
+            self.scenario(i)
+        pairs = self.pairs if self.pairs is not None else [(0, p) for p in self.policies]
+        if not pairs:
+            raise ConfigError("field 'policies': no policies")
+        by_label: dict[str, PolicyLike] = {}
+        for _, policy in pairs:
+            name = label(policy)
+            if name in by_label:
+                other = by_label[name]
+                if other is not policy and not _same_policy(other, policy):
+                    raise ConfigError(
+                        f"field 'policies': two different policies share the label {name!r}; "
+                        "give each a distinct name attribute"
+                    )
+                continue
+            by_label[name] = policy
+            resolve(copy.deepcopy(policy) if _is_object(policy) else policy)
+
+    def digests(self) -> dict[str, str]:
+        """:func:`policy_digest` of each policy that is not a spec string, by label."""
+        found = {}
+        for _, policy in self.combos():
+            digest = policy_digest(policy)
+            if digest is not None:
+                found[label(policy)] = digest
+        return found
+
+    def fingerprint(self) -> str:
+        """A hash of everything that determines the results (for --resume).
+
+        Policies count by label and, for objects, classes and factories, by their pickled
+        form (:func:`policy_digest`): an object's hyperparameters count, the code of a user's
+        class does not (as crnsim's own code counts by its version).
+        """
+        doc = {
+            "base": self.base.model_dump(),
+            "points": self.points,
+            "combos": [(i, label(p)) for i, p in self.combos()],
+            "policies": self.digests(),
+            "seed": self.seed,
+            "version": __version__,
+        }
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
+            :16
+        ]
+
+
+def _is_object(policy: PolicyLike) -> bool:
+    """A policy object (not a spec, class or factory)."""
+    return not isinstance(policy, str | type) and hasattr(policy, "select")
+
+
+def _same_policy(a: PolicyLike, b: PolicyLike) -> bool:
+    if isinstance(a, str) or isinstance(b, str):
+        return False  # equal labels: a string and an object, or the same string (caught before)
+    try:
+        return policy_digest(a) == policy_digest(b)
+    except ConfigError:
+        return False
+
+
+def fresh_policy(policy: PolicyLike) -> PolicyLike:
+    """What one run starts from: a deep copy of a policy object; a spec, class or factory as
+    is (each is built anew). No state passes from one run to another."""
+    return copy.deepcopy(policy) if _is_object(policy) else policy
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run seed and every (point, policy) sharing one network.
+
+    ``members`` holds (point index, overrides, label, policy) for each.
+    """
+
+    group: int
+    run: int
+    seed: int
+    base: dict[str, Any]
+    members: tuple[tuple[int, dict[str, Any], str, PolicyLike], ...]
+    keep_errors: bool = False
+
+    @property
+    def name(self) -> str:
+        return f"g{self.group:03d}-r{self.run:06d}"
+
+
+def make_tasks(grid: Grid) -> list[Task]:
+    """Tasks of a grid: combos grouped by their network (fields other than FC_FIELDS)."""
+    groups: dict[str, list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
+    for i, policy in grid.combos():
+        sc = grid.scenario(i).model_dump()
+        key = json.dumps({k: v for k, v in sc.items() if k not in FC_FIELDS}, sort_keys=True)
+        groups.setdefault(key, []).append((i, grid.points[i], label(policy), policy))
+    base = grid.base.model_dump()
+    return [
+        Task(g, r, run_seed(grid.seed, r), base, tuple(members))
+        for r in range(grid.runs)
+        for g, members in enumerate(groups.values())
+    ]
+
+
+SWEEP_KEYS = {"runs", "seed", "policies", "scenario", "grid"}
+
+
+def load_sweep(path: str | Path) -> Grid:
+    """Read a sweep file; raise :class:`ConfigError` naming the file and the bad key.
+
+    The file holds ``runs``, ``seed``, ``policies``, a table ``[scenario]`` of fixed Scenario
+    fields and a table ``[grid]`` whose keys are Scenario fields with lists of values; the
+    sweep is their product (in the file's order, last key varying fastest).
+    """
+    doc = read_toml(path)
+
+    def bad(msg: str) -> ConfigError:
+        return ConfigError(f"{path}: {msg}")
+
+    unknown = set(doc) - SWEEP_KEYS
+    if unknown:
+        raise bad(f"unknown key {sorted(unknown)[0]!r} (expected {', '.join(sorted(SWEEP_KEYS))})")
+    runs = doc.get("runs", 20)
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
+        raise bad(f"field 'runs': must be a positive integer, got {runs!r}")
+    seed = doc.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise bad(f"field 'seed': must be a non-negative integer, got {seed!r}")
+    policies = doc.get("policies", ["aoi"])
+    if (
+        not isinstance(policies, list)
+        or not policies
+        or not all(isinstance(p, str) for p in policies)
+    ):
+        raise bad("field 'policies': must be a non-empty list of policy specs")
+    scenario = doc.get("scenario", {})
+    grid = doc.get("grid", {})
+    for name, table in (("scenario", scenario), ("grid", grid)):
+        if not isinstance(table, dict):
+            raise bad(f"field {name!r}: must be a table")
+    for key, values in grid.items():
+        if key not in Scenario.model_fields:
+            raise bad(f"field 'grid.{key}': unknown Scenario field")
+        if key in scenario:
+            raise bad(f"field 'grid.{key}': also fixed in [scenario]")
+        if not isinstance(values, list) or not values:
+            raise bad(f"field 'grid.{key}': must be a non-empty list of values")
+    try:
+        base = Scenario(**scenario)
+    except ConfigError as exc:
+        raise bad(str(exc).replace("field '", "field 'scenario.", 1)) from None
+    keys = list(grid)
+    points: list[dict[str, Any]] = [
+        dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())
+    ]
+    for point in points:
+        try:
+            base.replace(**point)
+        except ConfigError as exc:
+            raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
+    for spec in policies:
+        try:
+            resolve(spec)
+        except ConfigError as exc:
+            raise bad(f"field 'policies': {exc}") from None
+    return Grid(base=base, points=points or [{}], policies=list(policies), runs=runs, seed=seed)
