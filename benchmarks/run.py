@@ -96,6 +96,17 @@ def median_time(fn: Callable[..., Any], repeat: int, setup: Callable[[], Any] | 
     return statistics.median(times)
 
 
+def timed(fn: Callable[[], Any], repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of this process (all threads) over ``repeat``."""
+    wall, cpu = [], []
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
 def version(dist: str) -> str | None:
     try:
         return importlib.metadata.version(dist)
@@ -487,24 +498,19 @@ def bench_default_run(quick: bool, problems: list[str]) -> dict[str, Any]:
     repeat = 3 if quick else 15
     res: dict[str, Any] = {"seed": 0, "repeats": repeat}
     run = crnsim.simulate(sc, "aoi", seed=0)  # warm-up
-    res["simulate_s"] = median_time(lambda: crnsim.simulate(sc, "aoi", seed=0), repeat)
-    res["targets_s"] = median_time(lambda: simulate_targets(sc, streams(0)["scene"]), repeat)
-    rng = streams(0)
-    truth = simulate_targets(sc, rng["scene"])
-    is_update = rng["schedule"].random(sc.n_cpi) < sc.update_prob
-    res["nodes_s"] = median_time(
-        lambda r: consume(NodeStage(sc, truth, is_update, r)),
-        repeat,
-        setup=lambda: streams(0)["noise"],
-    )
-    res["network_stage_s"] = median_time(lambda: simulate_network(sc, streams(0)), repeat)
     truth, hist = simulate_network(sc, streams(0))
+    is_update = streams(0)["schedule"].random(sc.n_cpi) < sc.update_prob
     whole = run_fusion_center(sc, truth, hist, AoI(), streams(0)["policy"])  # warm-up
-    res["fc_stage_s"] = median_time(
-        lambda r: run_fusion_center(sc, truth, hist, AoI(), r),
-        repeat,
-        setup=lambda: streams(0)["policy"],
-    )
+    # Each from its own fresh stream (making the streams, ~0.05 ms, is inside the time).
+    stages = {
+        "simulate": lambda: crnsim.simulate(sc, "aoi", seed=0),
+        "targets": lambda: simulate_targets(sc, streams(0)["scene"]),
+        "nodes": lambda: consume(NodeStage(sc, truth, is_update, streams(0)["noise"])),
+        "network_stage": lambda: simulate_network(sc, streams(0)),
+        "fc_stage": lambda: run_fusion_center(sc, truth, hist, AoI(), streams(0)["policy"]),
+    }
+    for name, fn in stages.items():
+        res[f"{name}_s"], res[f"{name}_cpu_s"] = timed(fn, repeat)
     # The FC over the joined history must give the very run simulate gave, block by block.
     same = all(
         getattr(run, name).equals(getattr(whole, name))
@@ -513,16 +519,20 @@ def bench_default_run(quick: bool, problems: list[str]) -> dict[str, Any]:
     res["fc_stage_equals_simulate"] = same
     if not same:
         problems.append("run_fusion_center over the joined network differs from simulate")
+    labels = {
+        "simulate": "crnsim.simulate(Scenario(), 'aoi', seed=0)",
+        "targets": "  targets (simulate_targets)",
+        "nodes": "  nodes (NodeStage, block by block)",
+        "network_stage": "  network stage joined (simulate_network)",
+        "fc_stage": "  fusion center + AoI + tables (run_fusion_center)",
+    }
     rows = [
-        ["crnsim.simulate(Scenario(), 'aoi', seed=0)", fmt(1e3 * res["simulate_s"], 1)],
-        ["  targets (simulate_targets)", fmt(1e3 * res["targets_s"], 1)],
-        ["  nodes (NodeStage, block by block)", fmt(1e3 * res["nodes_s"], 1)],
-        ["  network stage joined (simulate_network)", fmt(1e3 * res["network_stage_s"], 1)],
-        ["  fusion center + AoI + tables (run_fusion_center)", fmt(1e3 * res["fc_stage_s"], 1)],
+        [label, fmt(1e3 * res[f"{k}_s"], 1), fmt(1e3 * res[f"{k}_cpu_s"], 1)]
+        for k, label in labels.items()
     ]
     print_table(
         f"2. A default run (15 nodes, C = 5, AoI, 2000 CPIs, seed 0), median of {repeat}",
-        ["", "ms"],
+        ["", "wall ms", "CPU ms"],
         rows,
     )
     print(
@@ -701,17 +711,6 @@ class PythonRoundRobin(RoundRobin):
     subclass runs through the Python driver: its run must equal the built-in's."""
 
 
-def timed(fn: Callable[[], Any], repeat: int) -> tuple[float, float]:
-    """Median wall time and median CPU time of this process (all threads) over ``repeat``."""
-    wall, cpu = [], []
-    for _ in range(repeat):
-        w0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        cpu.append(time.process_time() - c0)
-        wall.append(time.perf_counter() - w0)
-    return statistics.median(wall), statistics.median(cpu)
-
-
 def over_seeds(sc: Any, policy: Callable[[], Any], seeds: list[int], repeat: int):
     """Per seed, the median (wall, CPU) of ``repeat`` runs of ``simulate(sc, policy(), s)``."""
     return {s: timed(lambda s=s: crnsim.simulate(sc, policy(), seed=s), repeat) for s in seeds}
@@ -860,6 +859,12 @@ def bench_targets(quick: bool, problems: list[str]) -> dict[str, Any]:
             "2,000",
         ),
     }
+    # Fill numba's cache for the source as it is now (a fresh process looks it up by a hash
+    # of the source), so that the measured processes load the steps instead of compiling.
+    subprocess.run(
+        [sys.executable, "-c", "import crnsim; crnsim.simulate(crnsim.Scenario(), seed=0)"],
+        capture_output=True,
+    )
     memory: dict[str, Any] = {}
     for name, (fields, goal, full_cpis) in mem_cases.items():
         got = memory_run(fields)
