@@ -130,6 +130,7 @@ def fusion_center_literal(
                 [[reported_var.get((k, j), np.nan) for j in ids] for k in range(m)]
             ).reshape(m, len(ids)),
             scenario=sc,
+            track_variance=np.array([position_variance(active[j], n, sc) for j in ids]),
         )
         selected = [int(k) for k in policy.select(view, rng)]
         for k in selected:
@@ -173,9 +174,10 @@ def fusion_center_literal(
             fused = fuse_literal(sc.fusion, items)
             if j in active:
                 peaks.append((t, j, active[j]["age"]))
-                active[j].update(state=fused[0], cov=fused[1], fresh=True)
+                active[j].update(state=fused[0], cov=fused[1], fresh=True, cov_cpi=n)
             else:
-                active[j] = {"state": fused[0], "cov": fused[1], "age": 1.0, "fresh": True}
+                active[j] = {"state": fused[0], "cov": fused[1], "age": 1.0, "fresh": True,
+                             "cov_cpi": n}  # fmt: skip
         # Table.
         for k in selected:
             for j in known:
@@ -198,6 +200,7 @@ def fusion_center_literal(
                     for _ in range(elapsed):
                         x, p = f @ x, f @ p @ f.T + q
                     active[j]["state"], active[j]["cov"] = x, np.array([p[0, 0], p[0, 2], p[2, 2]])
+                    active[j]["cov_cpi"] = n
         if hasattr(policy, "observe"):
             rows_r = [(k, j, v) for k in selected for j, _, _, v in reports[k] if j not in closed]
             policy.observe(
@@ -220,6 +223,16 @@ def fusion_center_literal(
                 out["errors"].append((t, j, err, active[j]["age"]))
         out["peaks"].extend(sorted(peaks, key=lambda p: p[1]))
     return out
+
+
+def position_variance(track: dict[str, Any], n: int, sc: Scenario) -> float:
+    """s_j: the FC's per-axis position variance of a track, predicted (4×4, textbook) to CPI n."""
+    f = kalman.transition(sc.dt)
+    q = kalman.process_covariance(sc.dt, sc.process_noise)
+    p = kalman.covariance_matrix(track["cov"][None])[0]
+    for _ in range(n - track["cov_cpi"]):
+        p = f @ p @ f.T + q
+    return float(p[0, 0])
 
 
 def a_max(sc: Scenario) -> int:

@@ -5,7 +5,8 @@ Python-driven periods)."""
 import numpy as np
 import pytest
 
-from crnsim.policies import UCB, AoI, Full, Random, RoundRobin
+from crnsim.policies import UCB, AoI, Full, InfoGain, Random, RoundRobin
+from crnsim.policies.aoi import journal as aoi_journal
 from crnsim.scenario import Scenario
 from crnsim.simulation import run_fusion_center, simulate_network, streams
 from tests.reference import fusion_center_literal
@@ -32,6 +33,10 @@ POLICIES = {
     "ucb-mean-c2": lambda: UCB(c=2.0, reward="mean"),
     "ucb-c0": lambda: UCB(c=0.0),
     "random": Random,
+    "info-gain": InfoGain,
+    "aoi-whittle": lambda: AoI(index="whittle", method="coverage"),
+    "aoi-max-weight": lambda: AoI(index="max-weight", quality=0.5, alpha=0.2),
+    "aoi-journal": aoi_journal,
     "round-robin": RoundRobin,
     "full": Full,
 }

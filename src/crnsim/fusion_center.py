@@ -37,11 +37,12 @@ BoolArray = npt.NDArray[np.bool_]
 #: row contiguous; variances (N, M) — last reported variance, NaN unless VISIBLE;
 #: ids (N,) — the active ids, ascending, ``ids[:counters[0]]``;
 #: counters — (n_active, last update CPI);
-#: last_selected (M,) — CPI of each node's last selection; the rest is scratch.
+#: last_selected (M,) — CPI of each node's last selection; cov_cpi (N,) — the CPI a track's
+#: fused covariance refers to; the rest is scratch.
 FCState = namedtuple(
     "FCState",
     "active closed state cov age visibility variances ids counters last_selected "
-    "chosen reported fused was_active scratch_ids",
+    "chosen reported fused was_active scratch_ids cov_cpi",
 )
 
 #: Scalars of the FC, as one float array: see :func:`fc_params`.
@@ -96,6 +97,7 @@ def new_state(n_nodes: int, n_ids: int) -> Any:
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.intp),
+        np.zeros(n, dtype=np.intp),
     )
 
 
@@ -119,15 +121,31 @@ def poll(fc: Any, last_event: IntArray, cpi: int, flag_hold: int, available: Boo
 
 
 @njit
-def gather(fc: Any, ages: FloatArray, visibility: Any, variances: FloatArray) -> None:
-    """What a policy sees: ages (J,), visibility (M, J) and variances (M, J) of the active
-    tracks, in ascending id order."""
+def gather(
+    fc: Any,
+    prm: FloatArray,
+    cpi: int,
+    ages: FloatArray,
+    visibility: Any,
+    variances: FloatArray,
+    track_variance: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """What a policy sees: ages (J,), visibility (M, J), variances (M, J) and the FC's own
+    position variance s_j predicted to CPI ``cpi`` (J,), of the active tracks, ascending."""
+    dt, qpp, qpv, qvv = prm[P_DT], prm[P_QPP], prm[P_QPV], prm[P_QVV]
+    scratch = np.empty((1, 3))
+    state = np.zeros((1, 4))
     for jj in range(fc.counters[0]):
         j = fc.ids[jj]
         ages[jj] = fc.age[j]
         for k in range(visibility.shape[0]):
             visibility[k, jj] = fc.visibility[j, k]
             variances[k, jj] = fc.variances[j, k]
+        for c in range(3):
+            scratch[0, c] = fc.cov[j, c]
+        for _ in range(cpi - fc.cov_cpi[j]):
+            kalman.predict_row(state, scratch, 0, dt, qpp, qpv, qvv)
+        track_variance[jj] = scratch[0, 0]
 
 
 @njit
@@ -268,6 +286,7 @@ def apply(
             fc.state[j, c] = f_state[g, c]
         for c in range(3):
             fc.cov[j, c] = f_cov[g, c]
+        fc.cov_cpi[j] = cpi
         if fc.was_active[j]:  # 8's peaks: the age just before the reset
             rec.peak_period[peaks] = period
             rec.peak_id[peaks] = j
@@ -317,6 +336,7 @@ def apply(
             if predict:
                 for _ in range(elapsed):
                     kalman.predict_row(fc.state, fc.cov, j, dt, qpp, qpv, qvv)
+                fc.cov_cpi[j] = cpi
         rec.track_period[rows_out] = period
         rec.track_id[rows_out] = j
         rec.track_age[rows_out] = fc.age[j]

@@ -217,12 +217,12 @@ def simulate_group(
             run.scenario,
             truth,
             stage.update_cpis,
-            run.policy,
+            given if isinstance(given, str) else run.policy,  # a spec names its results
             raw_record(stage.update_cpis, run.finish()),
             seed,
             history,
         )
-        for run in runs
+        for run, given in zip(runs, policies, strict=True)
     ]
 
 

@@ -373,3 +373,43 @@ def test_hungarian_assignment_is_optimal_like_scipys(w: np.ndarray) -> None:
         assert len(set(node.tolist())) == w.shape[1]
         got = w[node, np.arange(w.shape[1])].sum()
     assert got == pytest.approx(best, abs=1e-9)
+
+
+def test_the_aoi_family_indices_by_hand() -> None:
+    from crnsim.policies.aoi import aoi_weights
+
+    # 3 nodes, 1 track of age 2 (h = 3); node 0 sees it with σ = 4, the others are unknown.
+    view = make_view(t=1, cpi=0, capacity=1, available=np.array([True, True, False]),
+                     track_ids=np.array([0]), ages=np.array([2.0]),
+                     visibility=np.array([[VISIBLE], [UNKNOWN], [NOT_VISIBLE]], dtype=np.int8),
+                     variances=np.array([[4.0], [np.nan], [np.nan]]),
+                     scenario=Scenario(n_nodes=3, capacity=1))  # fmt: skip
+    p = 1 / 3  # one random node of three includes node 0
+    want = {"age": 2.0, "age-squared": 9.0, "max-weight": p * 3 * 5,
+            "whittle": p / 2 * 3 * (3 + 2 / p - 1)}  # fmt: skip
+    for index, value in want.items():
+        w, nw = aoi_weights(view, index=index, quality=0.5)
+        assert w[0, 0] == pytest.approx(value / 2.0)  # σ^0.5 = 2
+        assert w[1, 0] == 1.0 and w[2, 0] == pytest.approx(0.01 * -1.0)
+        assert nw.tolist() == [1.0, 1.0, 0.01]
+    w, _ = aoi_weights(view, alpha=0.5, beta=2.0, gamma=-3.0)
+    assert w[1, 0] == 2.0 and w[2, 0] == -1.5
+
+
+@pytest.mark.parametrize("spec, needle", [("aoi:index=oldest", "oldest"),
+                                          ("aoi:quality=-1", "quality"),
+                                          ("aoi:alpha=nan", "alpha")])  # fmt: skip
+def test_bad_family_options_are_named(spec: str, needle: str) -> None:
+    from crnsim.policies import resolve
+
+    with pytest.raises(ConfigError, match=needle):
+        resolve(spec)
+
+
+def test_aoi_journal_is_the_preset() -> None:
+    from crnsim.policies import resolve
+
+    pol = resolve("aoi-journal")
+    assert (pol.index, pol.quality, pol.alpha, pol.beta, pol.gamma) == (
+        "age-squared", 0.5, 0.1, 0.5, -0.2)  # fmt: skip
+    assert resolve("aoi-journal:coverage").method == "coverage"

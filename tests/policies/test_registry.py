@@ -66,7 +66,11 @@ def clean_registry(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_every_spec_form(spec: str, cls: type, params: dict[str, object]) -> None:
     policy = resolve(spec)
     assert type(policy) is cls
-    assert policy.get_params() == params
+    got = policy.get_params()
+    if cls is AoI:  # the family's options keep their defaults here
+        family = {"index": "age", "quality": 1.0, "alpha": None, "beta": None, "gamma": None}
+        assert {k: got.pop(k) for k in family} == family
+    assert got == params
 
 
 def test_names_and_keys_are_case_insensitive() -> None:
@@ -210,7 +214,8 @@ def test_entry_points_register_policies(clean_registry, tmp_path, monkeypatch) -
     )
     monkeypatch.syspath_prepend(str(site))
     names = available()
-    assert names[:5] == ["aoi", "ucb", "random", "round-robin", "full"]
+    builtin = [n for n in names if n not in {"oldest", "broken", "notcallable"}]
+    assert builtin[:2] == ["aoi", "aoi-journal"] and names[: len(builtin)] == builtin
     assert {"oldest", "broken", "notcallable"} <= set(names)
     assert "ep_missing_module" not in sys.modules  # listed, not loaded
     policy = resolve("OLDEST:skip=2")

@@ -129,7 +129,7 @@ def test_make_policy_passes_arguments() -> None:
         (("aoi", "magic"), {}, "'magic'"),
         (("ucb", "coverage"), {}, "'coverage'"),
         (("random",), {"c": 1.0}, "'c'"),
-        (("aoi",), {"alpha": 0.1}, "'alpha'"),
+        (("aoi",), {"delta": 0.1}, "'delta'"),
         (("ucb",), {"reward": "max"}, "'max'"),
     ],
 )
@@ -142,9 +142,10 @@ def test_make_policy_errors(args: tuple[str, ...], options: dict[str, object], b
 def test_unknown_policy_message_lists_choices() -> None:
     with pytest.raises(ConfigError) as info:
         make_policy("foo")
-    assert (
-        str(info.value) == "unknown policy 'foo' (choose from aoi, ucb, random, round-robin, full)"
-    )
+    from crnsim.policies import available
+
+    assert str(info.value) == f"unknown policy 'foo' (choose from {', '.join(available())})"
+    assert {"aoi", "ucb", "random", "round-robin", "full"} <= set(available())
 
 
 @pytest.mark.parametrize("name", POLICY_NAMES)

@@ -25,10 +25,11 @@ import numpy.typing as npt
 from crnsim import fusion_center as fcm
 from crnsim.engine.jit import njit
 from crnsim.nodes import NodeBlock, NodeTracks
-from crnsim.policies import aoi, full, random, round_robin, ucb
+from crnsim.policies import aoi, full, info_gain, random, round_robin, ucb
 from crnsim.policies.aoi import AoI
-from crnsim.policies.base import Reports, View, make_view
+from crnsim.policies.base import Reports, View, active_hook, make_view
 from crnsim.policies.full import Full
+from crnsim.policies.info_gain import InfoGain
 from crnsim.policies.random import Random
 from crnsim.policies.round_robin import RoundRobin
 from crnsim.policies.ucb import UCB
@@ -45,6 +46,7 @@ class Code(IntEnum):
     RANDOM = 2
     ROUND_ROBIN = 3
     FULL = 4
+    INFO_GAIN = 5
 
 
 #: A built-in policy as the compiled loop takes it: its code; float parameters
@@ -62,17 +64,19 @@ def compiled_kernel(policy: Any, sc: Scenario) -> Any:
     """
     m = sc.n_nodes
     zeros_i, zeros_f = np.zeros(m, dtype=np.intp), np.zeros(m)
-    fp = np.zeros(6)
+    fp = np.zeros(8)
     fp[:3] = sc.alpha, sc.beta, sc.gamma
     method = 0
     kind = type(policy)
     if kind is AoI:
-        if policy.method not in aoi.METHODS or policy.age not in aoi.AGES:
-            return None  # its select raises the ConfigError
         if policy.method == "coverage" and not aoi.enumerable(m, sc.n_selected):
             return None
+        policy.validate()
         code = Code.AOI
+        fp[:3] = policy.constants(sc)
         fp[3] = 1.0 if policy.age == "incremented" else 0.0
+        fp[6] = aoi.INDEX_CODES[policy.index]
+        fp[7] = float(policy.quality)
         method = aoi.METHOD_CODES[policy.method]
     elif kind is UCB:
         policy.reset()  # validates c and reward
@@ -85,6 +89,9 @@ def compiled_kernel(policy: Any, sc: Scenario) -> Any:
         code = Code.ROUND_ROBIN
     elif kind is Full:
         code = Code.FULL
+    elif kind is InfoGain:
+        code = Code.INFO_GAIN
+        fp[4] = info_gain.unknown_precision(sc)
     else:
         return None
     return Kernel(
@@ -114,7 +121,7 @@ def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
 
 @njit
 def _select(
-    pk: Any, fc: Any, t: int, p: int, available: Any, sel: IntArray
+    pk: Any, fc: Any, prm: Any, cpi: int, t: int, p: int, available: Any, sel: IntArray
 ) -> None:  # pragma: no cover - compiled
     """Step 2 for a built-in policy."""
     if pk.code == Code.AOI:
@@ -123,7 +130,8 @@ def _select(
         ages = np.empty(n_act)
         vis = np.empty((m, n_act), dtype=np.int8)
         var = np.empty((m, n_act))
-        fcm.gather(fc, ages, vis, var)
+        s_j = np.empty(n_act)
+        fcm.gather(fc, prm, cpi, ages, vis, var, s_j)
         w = np.empty((m, n_act))
         nw = np.empty(m)
         aoi.weights_into(
@@ -135,10 +143,22 @@ def _select(
             pk.fparams[1],
             pk.fparams[2],
             pk.fparams[3],
+            int(pk.fparams[6]),
+            pk.fparams[7],
+            sel.shape[0],
             w,
             nw,
         )
         aoi.solve_into(pk.method, w, sel.shape[0], nw, sel)
+    elif pk.code == Code.INFO_GAIN:
+        n_act = fc.counters[0]
+        m = available.shape[0]
+        ages = np.empty(n_act)
+        vis = np.empty((m, n_act), dtype=np.int8)
+        var = np.empty((m, n_act))
+        s_j = np.empty(n_act)
+        fcm.gather(fc, prm, cpi, ages, vis, var, s_j)
+        info_gain.select_into(available, vis, var, s_j, pk.fparams[0], pk.fparams[4], sel)
     elif pk.code == Code.UCB:
         ucb.select_into(available, pk.counts, pk.means, t, pk.fparams[4], sel)
     elif pk.code == Code.RANDOM:
@@ -182,7 +202,7 @@ def run_periods(
         cpi = sn.cpis[p]
         available = rec.available[i]
         fcm.poll(fc, sn.last_event[p], cpi, flag_hold, available)
-        _select(pk, fc, i + 1, p, available, sel)
+        _select(pk, fc, prm, cpi, i + 1, p, available, sel)
         fcm.apply(
             fc,
             prm,
@@ -244,9 +264,10 @@ def python_periods(
         ages = np.empty(n_act)
         vis = np.empty((m, n_act), dtype=np.int8)
         var = np.empty((m, n_act))
-        fcm.gather(fc, ages, vis, var)
+        s_j = np.empty(n_act)
+        fcm.gather(fc, prm, sn.cpis[p], ages, vis, var, s_j)
         status[CURRENT] = p
-        yield ages, vis, var
+        yield ages, vis, var, s_j
         problem = fcm.check_selection(sel, m, fc.chosen)
         if problem:
             status[PROBLEM] = problem
@@ -308,7 +329,7 @@ class FCRun:
         self.rec = fcm.new_record(
             n_periods, sc.n_selected, sc.n_nodes, min(n_periods, 1 << 14) * per_period
         )
-        self.observe = getattr(policy, "observe", None)
+        self.observe = active_hook(policy, "observe")  # None: nothing to call after a period
         self.last_reports: Reports | None = None
 
     def advance(self, block: NodeBlock) -> None:
@@ -364,7 +385,7 @@ class FCRun:
             self._grow(sn, p)
             rec = self.rec
             status[:] = (n_periods, 0, -1, -1)
-            for ages, vis, var in python_periods(
+            for ages, vis, var, s_j in python_periods(
                 fc, self.prm, sn, rec, rep, first_period, p, sel, status
             ):
                 if status[APPLIED] > observed:
@@ -382,6 +403,7 @@ class FCRun:
                     visibility=vis,
                     variances=var,
                     scenario=sc,
+                    track_variance=s_j,
                 )
                 answer = yield view
                 sel[:] = selection(answer, sc.n_selected, self.name)

@@ -31,7 +31,14 @@ from crnsim.simulation import FC_FIELDS
 THRESHOLDS = np.round(np.arange(0.0, 60.0 + 1e-9, 0.25), 2)
 
 #: Summary metrics stored per run.
-METRICS = ("mean_error", "frac_under_5m", "mean_age", "mean_peak_age", "mean_missed")
+METRICS = (
+    "mean_error",
+    "frac_under_5m",
+    "mean_age",
+    "mean_peak_age",
+    "mean_missed",
+    "mean_gospa",
+)
 
 #: Per-run series stored per update period t = 1, 2, …
 SERIES = ("mean_age", "n_targets", "n_missed")

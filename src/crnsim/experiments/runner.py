@@ -38,19 +38,19 @@ from crnsim.experiments.grid import (
 from crnsim.experiments.store import Store
 from crnsim.policies import label
 from crnsim.scenario import Scenario
-from crnsim.simulation import prepare, run_fusion_center, simulate_network, streams
+from crnsim.simulation import simulate_group
 
 
 def run_task(task: Task) -> pd.DataFrame:
     """Run one task; one row per (point, policy) with summaries and reduced curves."""
     rows = []
-    network = None
-    for point, overrides, name, spec in task.members:
-        sc, policy = prepare(Scenario(**{**task.base, **overrides}), fresh_policy(spec))
-        rng = streams(task.seed)
-        if network is None:
-            network = simulate_network(sc, rng)
-        result = run_fusion_center(sc, *network, policy, rng["policy"], seed=task.seed)
+    members = [
+        (Scenario(**{**task.base, **overrides}), fresh_policy(spec))
+        for _, overrides, _, spec in task.members
+    ]
+    # One network for the whole task, consumed block by block by every member's FC.
+    results = simulate_group([sc for sc, _ in members], [p for _, p in members], task.seed)
+    for (point, _, name, _), result in zip(task.members, results, strict=True):
         summary = result.summary()
         periods = result.periods
         rows.append(

@@ -26,16 +26,19 @@ from crnsim.policies.base import (
     random_view,
 )
 from crnsim.policies.full import Full
+from crnsim.policies.info_gain import InfoGain
 from crnsim.policies.random import Random
 from crnsim.policies.registry import available, build, label, lookup, register, resolve
 from crnsim.policies.round_robin import RoundRobin
 from crnsim.policies.ucb import UCB
 
 register("aoi", AoI, short="method")
+register("aoi-journal", aoi.journal, short="method")
 register("ucb", UCB)
 register("random", Random)
 register("round-robin", RoundRobin)
 register("full", Full)
+register("info-gain", InfoGain)
 
 #: The built-in policies' names (every name :func:`available` lists is accepted).
 POLICY_NAMES = ("aoi", "ucb", "random", "round-robin", "full")
@@ -81,6 +84,7 @@ __all__ = [
     "AoI",
     "BasePolicy",
     "Full",
+    "InfoGain",
     "Policy",
     "PolicyError",
     "Random",

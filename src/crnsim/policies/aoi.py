@@ -49,6 +49,7 @@ from crnsim.policies.base import (
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
+    from crnsim.scenario import Scenario
 
 #: Names of the solver methods accepted by :func:`solve` and :class:`AoI`.
 METHODS = ("greedy-matching", "hungarian", "coverage", "coverage-greedy", "additive")
@@ -76,6 +77,31 @@ class Method(IntEnum):
 METHOD_CODES = dict(zip(METHODS, (int(m) for m in Method), strict=True))
 
 
+class Index(IntEnum):
+    """The AoI index I_j of the weights (EXTENSIONS.md §1), as kernel codes."""
+
+    AGE = 0
+    AGE_SQUARED = 1
+    MAX_WEIGHT = 2
+    WHITTLE = 3
+
+
+#: Names of the indices accepted by :class:`AoI` (``index``).
+INDICES = ("age", "age-squared", "max-weight", "whittle")
+INDEX_CODES = dict(zip(INDICES, (int(i) for i in Index), strict=True))
+
+
+@njit
+def _miss_probability(n_nodes: int, capacity: int, v: int) -> float:  # pragma: no cover
+    """C(M − v, C) / C(M, C): the chance that C nodes drawn at random miss all v nodes."""
+    if n_nodes - v < capacity:
+        return 0.0
+    q = 1.0
+    for i in range(capacity):
+        q *= (n_nodes - v - i) / (n_nodes - i)
+    return q
+
+
 @njit
 def weights_into(
     available: BoolArray,
@@ -86,16 +112,43 @@ def weights_into(
     beta: float,
     gamma: float,
     age_offset: float,
+    index: int,
+    quality: float,
+    capacity: int,
     w: FloatArray,
     nw: FloatArray,
 ) -> None:  # pragma: no cover - compiled
-    """``W_kj = α̃_k F_kj`` into ``w`` (M, J) and ``α̃_k`` into ``nw`` (M,)."""
-    for k in range(w.shape[0]):
+    """``W_kj = α̃_k F_kj`` into ``w`` (M, J) and ``α̃_k`` into ``nw`` (M,).
+
+    F_kj = I_j / σ_kj^b if VISIBLE, γ if NOT_VISIBLE, β if UNKNOWN, with b = ``quality``
+    and the index I_j of ``index``: Δ_j (+ ``age_offset``), h_j², p_j h_j (h_j + 2) or
+    (p_j / 2) h_j (h_j + 2/p_j − 1), where h_j = Δ_j[t − 1] + 1 and p_j is the chance that
+    ``capacity`` random nodes include one known to see track j.
+    """
+    m, n_tracks = w.shape
+    for k in range(m):
         nw[k] = 1.0 if available[k] else alpha
-        for j in range(w.shape[1]):
+    for j in range(n_tracks):
+        h = ages[j] + 1.0
+        if index == Index.AGE:
+            value = ages[j] + age_offset
+        elif index == Index.AGE_SQUARED:
+            value = h * h
+        else:
+            v = 0
+            for k in range(m):
+                if visibility[k, j] == VISIBLE:
+                    v += 1
+            pj = 1.0 - _miss_probability(m, min(capacity, m), max(v, 1))
+            if index == Index.MAX_WEIGHT:
+                value = pj * h * (h + 2.0)
+            else:
+                value = (pj / 2.0) * h * (h + 2.0 / pj - 1.0)
+        for k in range(m):
             vis = visibility[k, j]
             if vis == VISIBLE:
-                f = (ages[j] + age_offset) / variances[k, j]
+                sigma = variances[k, j]
+                f = value / (sigma if quality == 1.0 else sigma**quality)
             elif vis == NOT_VISIBLE:
                 f = gamma
             else:
@@ -103,16 +156,29 @@ def weights_into(
             w[k, j] = nw[k] * f
 
 
-def aoi_weights(view: View, age_offset: float = 0.0) -> tuple[FloatArray, FloatArray]:
+def aoi_weights(
+    view: View,
+    age_offset: float = 0.0,
+    *,
+    index: str = "age",
+    quality: float = 1.0,
+    alpha: float | None = None,
+    beta: float | None = None,
+    gamma: float | None = None,
+) -> tuple[FloatArray, FloatArray]:
     """The track-sensitive AoI weights of a view.
 
     Parameters
     ----------
     view : View
-        The FC's knowledge at the start of the update period; α, β, γ are read from
-        ``view.scenario``.
+        The FC's knowledge at the start of the update period.
     age_offset : float
-        Added to the view's ages Δ_j[t − 1] before use (1 for the "incremented" reading).
+        Added to the view's ages Δ_j[t − 1] before use (1 for the "incremented" reading);
+        index ``age`` only.
+    index, quality
+        The index I_j (:data:`INDICES`) and the exponent b of σ_kj.
+    alpha, beta, gamma
+        α, β, γ; default: the view's scenario's.
 
     Returns
     -------
@@ -129,10 +195,13 @@ def aoi_weights(view: View, age_offset: float = 0.0) -> tuple[FloatArray, FloatA
         np.ascontiguousarray(view.ages, dtype=np.float64),
         np.ascontiguousarray(view.visibility, dtype=np.int8),
         np.ascontiguousarray(view.variances, dtype=np.float64),
-        float(sc.alpha),
-        float(sc.beta),
-        float(sc.gamma),
+        float(sc.alpha if alpha is None else alpha),
+        float(sc.beta if beta is None else beta),
+        float(sc.gamma if gamma is None else gamma),
         float(age_offset),
+        INDEX_CODES[index],
+        float(quality),
+        int(view.capacity),
         w,
         nw,
     )
@@ -552,38 +621,84 @@ def _coverage_milp(w: FloatArray, n: int, nw: FloatArray) -> IntArray:
     return chosen
 
 
+def _finite_or_none(value: object, name: str) -> None:
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"option {name!r} of policy 'aoi' must be a finite number, got {value!r}")
+
+
 class AoI(BasePolicy):
-    """Track-sensitive Age-of-Information selection (the paper's policy).
+    """Track-sensitive Age-of-Information selection (the paper's policy) and its family.
 
     Parameters
     ----------
     method : str
-        How to solve the selection from the weights: one of :data:`METHODS`. Validated
-        by :meth:`validate`, when built from a spec and when selecting.
+        How to solve the selection from the weights: one of :data:`METHODS`.
     age : {"previous", "incremented"}
-        Which age stands for Δ_j[t] in F_kj = Δ_j[t]/σ_kj, since the selection happens
-        before step 8 computes it: ``"previous"`` (default) uses Δ_j[t − 1], the age the FC
-        holds; ``"incremented"`` uses Δ_j[t − 1] + 1, the age the track reaches at t if it
-        is not updated.
+        Which age stands for Δ_j[t] in F_kj = Δ_j[t]/σ_kj (index ``age``), since the
+        selection happens before step 8 computes it: ``"previous"`` (default) uses
+        Δ_j[t − 1], the age the FC holds; ``"incremented"`` uses Δ_j[t − 1] + 1.
+    index : str
+        The index I_j (EXTENSIONS.md §1): ``age`` (the paper), ``age-squared`` (the
+        authors' journal code), ``max-weight`` or ``whittle`` (Kadota et al.).
+    quality : float
+        b, the exponent of σ_kj in F_kj = I_j / σ_kj^b (default 1).
+    alpha, beta, gamma : float, optional
+        α, β, γ overriding the scenario's.
 
-    Its spec is ``aoi:method=coverage,age=incremented`` (or ``aoi:coverage``).
+    Its spec is ``aoi:method=coverage,index=whittle`` (or ``aoi:coverage``). The preset
+    ``aoi-journal`` is ``index=age-squared, quality=0.5, alpha=0.1, beta=0.5, gamma=-0.2``.
+    All options are validated by :meth:`validate`, when built from a spec and when selecting.
     """
 
-    def __init__(self, method: str = "greedy-matching", age: str = "previous") -> None:
+    def __init__(
+        self,
+        method: str = "greedy-matching",
+        age: str = "previous",
+        index: str = "age",
+        quality: float = 1.0,
+        alpha: float | None = None,
+        beta: float | None = None,
+        gamma: float | None = None,
+    ) -> None:
         self.method = method
         self.age = age
+        self.index = index
+        self.quality = quality
+        self.alpha = alpha
+        self.beta = beta
+        self.gamma = gamma
 
     def __repr__(self) -> str:
-        return f"AoI(method={self.method!r}, age={self.age!r})"
+        opts = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.endswith("_"))
+        return f"AoI({opts})"
 
     def validate(self) -> None:
-        """Raise :class:`ConfigError` naming a bad ``method`` or ``age``."""
+        """Raise :class:`ConfigError` naming a bad option."""
         if self.method not in METHODS:
             raise ConfigError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
         if self.age not in AGES:
             raise ConfigError(
                 f"unknown age {self.age!r} for policy 'aoi' (choose from {', '.join(AGES)})"
             )
+        if self.index not in INDICES:
+            raise ConfigError(
+                f"unknown index {self.index!r} for policy 'aoi' (choose from {', '.join(INDICES)})"
+            )
+        q = self.quality
+        if isinstance(q, bool) or not isinstance(q, int | float) or not math.isfinite(q) or q < 0:
+            raise ConfigError(f"option 'quality' of policy 'aoi' must be a number >= 0, got {q!r}")
+        for name in ("alpha", "beta", "gamma"):
+            _finite_or_none(getattr(self, name), name)
+
+    def constants(self, scenario: Scenario) -> tuple[float, float, float]:
+        """(α, β, γ): the policy's own, else the scenario's."""
+        return (
+            float(scenario.alpha if self.alpha is None else self.alpha),
+            float(scenario.beta if self.beta is None else self.beta),
+            float(scenario.gamma if self.gamma is None else self.gamma),
+        )
 
     def select(self, view: View, rng: np.random.Generator) -> IntArray:
         """Select ``view.capacity`` nodes by the AoI weights; ``rng`` is unused.
@@ -593,7 +708,31 @@ class AoI(BasePolicy):
         (view.capacity,) intp
         """
         self.validate()
+        alpha, beta, gamma = self.constants(view.scenario)
         weights, node_weight = aoi_weights(
-            view, age_offset=1.0 if self.age == "incremented" else 0.0
+            view,
+            age_offset=1.0 if self.age == "incremented" else 0.0,
+            index=self.index,
+            quality=float(self.quality),
+            alpha=alpha,
+            beta=beta,
+            gamma=gamma,
         )
         return _solve(weights, view.capacity, METHOD_CODES[self.method], node_weight)
+
+
+def journal(
+    method: str = "greedy-matching",
+    age: str = "previous",
+    index: str = "age-squared",
+    quality: float = 1.0 / 2.0,
+    alpha: float | None = 0.1,
+    beta: float | None = 0.5,
+    gamma: float | None = -0.2,
+) -> AoI:
+    """The preset ``aoi-journal``: :class:`AoI` with the constants of the authors' journal
+    code (Howard, Martone, Buehrer, arXiv 2307.12936): a squared age, b = 0.5, α = 0.1,
+    β = 0.5, γ = −0.2. Any option may still be given (``aoi-journal:method=coverage``)."""
+    return AoI(
+        method=method, age=age, index=index, quality=quality, alpha=alpha, beta=beta, gamma=gamma
+    )

@@ -57,6 +57,10 @@ class View:
         The variance node k last reported for track j (σ_kj by default), NaN unless VISIBLE.
     scenario : Scenario
         The run's configuration (α, β, γ, ...): known to the FC, not ground truth.
+    track_variance : (J,) float
+        s_j, the per-axis position variance of the FC's fused estimate of track j (half
+        the trace of its position covariance), predicted with the constant-velocity model
+        to this update period's CPI.
     """
 
     t: int
@@ -68,6 +72,7 @@ class View:
     visibility: npt.NDArray[np.int8]
     variances: FloatArray
     scenario: Scenario
+    track_variance: FloatArray
 
     @property
     def n_nodes(self) -> int:
@@ -150,10 +155,15 @@ def make_view(
     visibility: npt.NDArray[np.int8],
     variances: FloatArray,
     scenario: Scenario,
+    track_variance: FloatArray | None = None,
 ) -> View:
-    """Build a :class:`View` whose arrays are read-only (the FC's state cannot be edited)."""
-    _readonly(available, track_ids, ages, visibility, variances)
-    return View(t, cpi, capacity, available, track_ids, ages, visibility, variances, scenario)
+    """Build a :class:`View` whose arrays are read-only (the FC's state cannot be edited).
+
+    ``track_variance`` defaults to ones (for hand-made views).
+    """
+    s = np.ones(track_ids.shape[0]) if track_variance is None else track_variance
+    _readonly(available, track_ids, ages, visibility, variances, s)
+    return View(t, cpi, capacity, available, track_ids, ages, visibility, variances, scenario, s)
 
 
 def random_view(
@@ -181,6 +191,7 @@ def random_view(
         visibility=vis,
         variances=var,
         scenario=sc,
+        track_variance=rng.uniform(0.1, 30.0, n_tracks),
     )
 
 

@@ -1,0 +1,136 @@
+"""``info-gain``: poll the nodes whose reports add the most expected information.
+
+For FC track j with position variance s_j (``View.track_variance``), the expected precision
+node k adds is ρ_kj = 1/σ_kj if the FC believes k sees j (VISIBLE), p_o / E[σ] if it does
+not know (UNKNOWN; E[σ] = b/(a − 1), the inverse-gamma mean, or the mode b/(a + 1) for
+a ≤ 1 where the mean is infinite), 0 if it believes k does not see j; times α for a node
+without a flag. The gain of a set K is
+
+    Gain(K) = Σ_j ln(1 + s_j Σ_{k∈K} ρ_kj),
+
+the information (in nats, up to a factor 2) that fusing the reports would add. It is
+monotone submodular, so the greedy choice, evaluated lazily, is within 1 − 1/e of the best
+set (EXTENSIONS.md §2). With no FC tracks the nodes are taken by availability, as the AoI
+methods do. Ties go to the available node, then to the lowest index.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from crnsim.engine.jit import njit
+from crnsim.policies.aoi import _fill
+from crnsim.policies.base import NOT_VISIBLE, VISIBLE, BasePolicy, BoolArray, FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from crnsim.policies.base import View
+    from crnsim.scenario import Scenario
+
+
+def unknown_precision(scenario: Scenario) -> float:
+    """p_o / E[σ]: the expected precision of a node the FC has never polled about a track."""
+    a, b = scenario.variance_shape, scenario.variance_scale
+    mean_sigma = b / (a - 1.0) if a > 1.0 else b / (a + 1.0)
+    return float(scenario.observe_prob / mean_sigma)
+
+
+@njit
+def _gain(rho: FloatArray, s: FloatArray, acc: FloatArray, k: int) -> float:  # pragma: no cover
+    g = 0.0
+    for j in range(s.shape[0]):
+        if rho[k, j] > 0.0:
+            g += math.log1p(s[j] * (acc[j] + rho[k, j])) - math.log1p(s[j] * acc[j])
+    return g
+
+
+@njit
+def select_into(
+    available: BoolArray,
+    visibility: np.ndarray,
+    variances: FloatArray,
+    s: FloatArray,
+    alpha: float,
+    unknown: float,
+    out: IntArray,
+) -> None:  # pragma: no cover - compiled
+    """Lazy greedy maximisation of Gain(K) into ``out`` (``out.size`` nodes)."""
+    m, n_tracks = visibility.shape
+    n = out.shape[0]
+    nw = np.empty(m)
+    for k in range(m):
+        nw[k] = 1.0 if available[k] else alpha
+    if n_tracks == 0:
+        _fill(out, 0, n, nw)
+        return
+    rho = np.zeros((m, n_tracks))
+    for k in range(m):
+        for j in range(n_tracks):
+            v = visibility[k, j]
+            if v == VISIBLE:
+                rho[k, j] = nw[k] / variances[k, j]
+            elif v != NOT_VISIBLE:
+                rho[k, j] = nw[k] * unknown
+    acc = np.zeros(n_tracks)
+    bound = np.empty(m)
+    for k in range(m):
+        bound[k] = _gain(rho, s, acc, k)
+    fresh = np.ones(m, dtype=np.bool_)  # bound[k] is k's exact gain for the current set
+    open_ = np.ones(m, dtype=np.bool_)
+    c = 0
+    while c < n:
+        best = -1
+        for k in range(m):
+            if open_[k] and (
+                best < 0 or bound[k] > bound[best] or (bound[k] == bound[best] and nw[k] > nw[best])
+            ):
+                best = k
+        if not fresh[best]:  # re-evaluate the leader; take it only once its bound is exact
+            bound[best] = _gain(rho, s, acc, best)
+            fresh[best] = True
+            continue
+        out[c] = best
+        open_[best] = False
+        c += 1
+        for j in range(n_tracks):
+            acc[j] += rho[best, j]
+        for k in range(m):
+            fresh[k] = False
+
+
+def gain(view: View, selected: IntArray) -> float:
+    """Gain(K) of a set of nodes for a view (for tests and analysis)."""
+    sc = view.scenario
+    nw = np.where(view.available, 1.0, sc.alpha)
+    vis = np.asarray(view.visibility)
+    rho = np.where(vis == VISIBLE, 1.0 / np.where(vis == VISIBLE, view.variances, 1.0), 0.0)
+    rho = np.where((vis != VISIBLE) & (vis != NOT_VISIBLE), unknown_precision(sc), rho)
+    rho = nw[:, None] * rho
+    total = rho[np.asarray(selected, dtype=np.intp)].sum(axis=0)
+    return float(np.log1p(np.asarray(view.track_variance) * total).sum())
+
+
+class InfoGain(BasePolicy):
+    """Greedy expected-information selection (see the module doc); no hyperparameters."""
+
+    def select(self, view: View, rng: np.random.Generator) -> IntArray:
+        """The lazy greedy choice; ``rng`` is unused.
+
+        Returns
+        -------
+        (view.capacity,) intp
+        """
+        sc = view.scenario
+        out = np.empty(view.capacity, dtype=np.intp)
+        select_into(
+            np.ascontiguousarray(view.available, dtype=np.bool_),
+            np.ascontiguousarray(view.visibility, dtype=np.int8),
+            np.ascontiguousarray(view.variances, dtype=np.float64),
+            np.ascontiguousarray(view.track_variance, dtype=np.float64),
+            float(sc.alpha),
+            unknown_precision(sc),
+            out,
+        )
+        return out
