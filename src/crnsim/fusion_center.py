@@ -49,9 +49,9 @@ FCState = namedtuple(
 P_NODES, P_FLAG_HOLD, P_FUSION, P_AGE_CPI, P_PREDICT, P_REPORT_FILTER, P_DT = range(7)
 P_QPP, P_QPV, P_QVV = 7, 8, 9
 
-#: The record of a run: per period (selected (U, C), available (U, M), counts (U, 4):
-#: reports, started, retired, ignored); per (period, active track) after step 8
-#: (track_period, track_id, track_age, track_pos (A, 2)); per age reset (peak_period,
+#: The record of a run: per period (selected (U, W), −1 past |K[t]|; available (U, M);
+#: counts (U, 5): reports, started, retired, ignored, |K[t]|); per (period, active track)
+#: after step 8 (track_period, track_id, track_age, track_pos (A, 2)); per age reset (peak_period,
 #: peak_id, peak_age); used = (track rows, peak rows) written.
 Record = namedtuple(
     "Record",
@@ -352,6 +352,7 @@ def apply(
     rec.counts[period, 1] = n_started
     rec.counts[period, 2] = n_retired
     rec.counts[period, 3] = n_rows - n_kept
+    rec.counts[period, 4] = n_sel
     rep.n[0] = n_kept
     rep.n[1] = n_new
 
@@ -360,9 +361,9 @@ def new_record(n_periods: int, n_selected: int, n_nodes: int, capacity: int) -> 
     """An empty :data:`Record` with room for ``capacity`` track and peak rows."""
     cap = max(capacity, 16)
     return Record(
-        np.zeros((n_periods, n_selected), dtype=np.intp),
+        np.full((n_periods, n_selected), -1, dtype=np.intp),
         np.zeros((n_periods, n_nodes), dtype=np.bool_),
-        np.zeros((n_periods, 4), dtype=np.intp),
+        np.zeros((n_periods, 5), dtype=np.intp),
         np.zeros(cap, dtype=np.intp),
         np.zeros(cap, dtype=np.intp),
         np.zeros(cap),

@@ -37,12 +37,12 @@ class RawRecord:
     ----------
     cpi : (U,) int
         CPI of each update period t = 1 … U.
-    selected : (U, C) int
-        Nodes selected in each period, in the policy's order.
+    selected : (U, W) int
+        Nodes selected in each period, in the policy's order; −1 past |K[t]|.
     available : (U, M) bool
         The availability set of each period.
-    counts : (U, 4) int
-        Per period: reports, tracks started, tracks retired, ignored reports.
+    counts : (U, 5) int
+        Per period: reports, tracks started, tracks retired, ignored reports, |K[t]|.
     track_period, track_id : (A,) int
         One row per (period, active FC track) after step 8: period index (0-based), id.
     track_age : (A,) float
@@ -109,6 +109,7 @@ def build_tables(
         under = np.bincount(lperiod, weights=(err < SUMMARY_THRESHOLD).astype(float), minlength=u)
         frac_under = under / n_live
     sc = scenario if scenario is not None else Scenario()
+    load = raw.counts[:, 4] if raw.counts.shape[1] > 4 else np.full(u, raw.selected.shape[1])
     g = np.zeros((u, 4))
     gospa_per_period(
         np.ascontiguousarray(raw.cpi, dtype=np.intp), truth.first, truth.last, truth.rows_start,
@@ -136,7 +137,10 @@ def build_tables(
             "n_reports": raw.counts[:, 0].astype(np.int64),
             "n_started": raw.counts[:, 1].astype(np.int64),
             "n_retired": raw.counts[:, 2].astype(np.int64),
-            "selected": raw.selected.tolist(),
+            "load": load.astype(np.int64),
+            "selected": [
+                row[:n] for row, n in zip(raw.selected.tolist(), load.tolist(), strict=True)
+            ],
             "available": [
                 [k for k, flag in enumerate(row) if flag] for row in raw.available.tolist()
             ],
@@ -149,7 +153,8 @@ def build_tables(
         {"t": t[raw.peak_period], "track_id": raw.peak_id.astype(np.int64),
          "peak_age": raw.peak_age}
     )  # fmt: skip
-    times_selected = np.bincount(raw.selected.ravel(), minlength=m)
+    picked = raw.selected.ravel()
+    times_selected = np.bincount(picked[picked >= 0], minlength=m)
     times_available = raw.available.sum(axis=0)
     n_periods = max(u, 1)
     nodes = pd.DataFrame(
@@ -159,6 +164,7 @@ def build_tables(
             "times_available": times_available.astype(np.int64),
             "frac_selected": times_selected / n_periods,
             "frac_available": times_available / n_periods,
+            "push_rate": times_selected / n_periods,
         }
     )
     return periods, errors, peaks, nodes

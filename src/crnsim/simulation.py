@@ -202,7 +202,9 @@ def simulate_group(
         if hasattr(pol, "reset"):
             pol.reset()
         policy_rng = streams(seed)["policy"]  # each member its own copy of the policy stream
-        runs.append(FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods))
+        runs.append(
+            FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods, truth=truth)
+        )
     blocks: list[NodeBlock] = []
     for block in stage:
         for run in runs:
@@ -290,7 +292,9 @@ def run_fusion_center(
         snap_cov=history.snap_cov,
         interesting=history.interesting,
     )
-    run = FCRun(sc, policy, rng, tracks, truth.n_targets, int(history.update_cpis.size))
+    run = FCRun(
+        sc, policy, rng, tracks, truth.n_targets, int(history.update_cpis.size), truth=truth
+    )
     run.advance(block)
     raw = raw_record(history.update_cpis, run.finish())
     return _result(sc, truth, history.update_cpis, policy, raw, seed, history if trace else None)
@@ -314,7 +318,8 @@ def _result(
         last_event = _last_true(history.interesting)
         selections = np.zeros((sc.n_cpi, m), dtype=bool)
         rows = np.repeat(raw.cpi, raw.selected.shape[1])
-        selections[rows, raw.selected.ravel()] = True
+        picked = raw.selected.ravel()
+        selections[rows[picked >= 0], picked[picked >= 0]] = True
         # The flag after CPI n, before any update period at n: selections strictly before n.
         sel_before = np.vstack((np.full((1, m), -1), _last_true(selections)[:-1]))
         flags = (last_event > sel_before) & (

@@ -24,12 +24,15 @@ import numpy.typing as npt
 
 from crnsim import fusion_center as fcm
 from crnsim.engine.jit import njit
+from crnsim.errors import ConfigError
 from crnsim.nodes import NodeBlock, NodeTracks
-from crnsim.policies import aoi, full, info_gain, random, round_robin, ucb
+from crnsim.policies import aoi, distributed, full, info_gain, oracle, random, round_robin, ucb
 from crnsim.policies.aoi import AoI
 from crnsim.policies.base import Reports, View, active_hook, make_view
+from crnsim.policies.distributed import AoII, DistRandom
 from crnsim.policies.full import Full
 from crnsim.policies.info_gain import InfoGain
+from crnsim.policies.oracle import Oracle
 from crnsim.policies.random import Random
 from crnsim.policies.round_robin import RoundRobin
 from crnsim.policies.ucb import UCB
@@ -47,42 +50,65 @@ class Code(IntEnum):
     ROUND_ROBIN = 3
     FULL = 4
     INFO_GAIN = 5
+    ORACLE = 6
+    DIST_RANDOM = 7
+    AOII = 8
 
 
-#: A built-in policy as the compiled loop takes it: its code; float parameters
-#: (α, β, γ, age offset, UCB c, UCB mean-reward flag); AoI's method; learned state (UCB
-#: counts and means, round-robin's next node); a block's pre-drawn uniforms (random).
-Kernel = namedtuple("Kernel", "code fparams method counts means next_node uniforms")
+#: Codes of the policies in which the nodes push (the FC does not select).
+DISTRIBUTED = (Code.DIST_RANDOM, Code.AOII)
+
+# Slots of Kernel.fparams.
+F_ALPHA, F_BETA, F_GAMMA, F_AGE_OFFSET, F_C, F_MEAN_REWARD, F_INDEX, F_QUALITY = range(8)
+F_DELTA, F_ETA, F_CAP, F_CAPACITY, F_THRESHOLD, F_MISS = range(8, 14)
 
 
-def compiled_kernel(policy: Any, sc: Scenario) -> Any:
+#: A built-in policy as the compiled loop takes it: its code; float parameters (F_*); AoI's
+#: method; learned state (UCB counts and means, round-robin's next node, AoII's thresholds
+#: θ (M,) and wrong-for counts per node track (P,)); a block's pre-drawn uniforms (random,
+#: distributed); the truth (oracle only; empty otherwise).
+Kernel = namedtuple(
+    "Kernel",
+    "code fparams method counts means next_node uniforms theta wrong_for "
+    "truth_first truth_last truth_rows truth_pos",
+)
+
+
+def compiled_kernel(policy: Any, sc: Scenario, n_tracks: int = 0, truth: Any = None) -> Any:
     """The compiled loop's form of ``policy``, or None if it has none.
 
     Exactly the classes crnsim ships (a subclass may change behaviour, so it runs as the
     Python policy it is). Exact coverage whose C-subsets exceed the enumeration limit solves
     an integer program each period, in Python, so it too runs through the Python driver.
+    ``n_tracks`` (node tracks of the run) and ``truth`` serve AoII and the oracle.
     """
     m = sc.n_nodes
-    zeros_i, zeros_f = np.zeros(m, dtype=np.intp), np.zeros(m)
-    fp = np.zeros(8)
-    fp[:3] = sc.alpha, sc.beta, sc.gamma
+    fp = np.zeros(14)
+    fp[F_ALPHA], fp[F_BETA], fp[F_GAMMA] = sc.alpha, sc.beta, sc.gamma
+    fp[F_DELTA] = sc.n_selected / m
+    fp[F_CAPACITY] = sc.n_selected
+    fp[F_THRESHOLD] = sc.flag_threshold
+    fp[F_MISS] = sc.region_size / 2.0
     method = 0
     kind = type(policy)
+    wrong_for = np.zeros(0)
+    empty_i, empty_f = np.zeros(0, dtype=np.intp), np.zeros((0, 2))
+    t_first, t_last, t_rows, t_pos = empty_i, empty_i, empty_i, empty_f
     if kind is AoI:
         if policy.method == "coverage" and not aoi.enumerable(m, sc.n_selected):
             return None
         policy.validate()
         code = Code.AOI
         fp[:3] = policy.constants(sc)
-        fp[3] = 1.0 if policy.age == "incremented" else 0.0
-        fp[6] = aoi.INDEX_CODES[policy.index]
-        fp[7] = float(policy.quality)
+        fp[F_AGE_OFFSET] = 1.0 if policy.age == "incremented" else 0.0
+        fp[F_INDEX] = aoi.INDEX_CODES[policy.index]
+        fp[F_QUALITY] = float(policy.quality)
         method = aoi.METHOD_CODES[policy.method]
     elif kind is UCB:
         policy.reset()  # validates c and reward
         code = Code.UCB
-        fp[4] = float(policy.c)
-        fp[5] = policy.reward == "mean"
+        fp[F_C] = float(policy.c)
+        fp[F_MEAN_REWARD] = policy.reward == "mean"
     elif kind is Random:
         code = Code.RANDOM
     elif kind is RoundRobin:
@@ -91,12 +117,24 @@ def compiled_kernel(policy: Any, sc: Scenario) -> Any:
         code = Code.FULL
     elif kind is InfoGain:
         code = Code.INFO_GAIN
-        fp[4] = info_gain.unknown_precision(sc)
+        fp[F_C] = info_gain.unknown_precision(sc)
+    elif kind is Oracle:
+        if truth is None:
+            raise ConfigError("policy 'oracle' needs the truth: run it through crnsim.simulate")
+        code = Code.ORACLE
+        t_first, t_last = truth.first.astype(np.intp), truth.last.astype(np.intp)
+        t_rows, t_pos = truth.rows_start.astype(np.intp), truth.position
+    elif kind is DistRandom or kind is AoII:
+        policy.validate()
+        code = Code.DIST_RANDOM if kind is DistRandom else Code.AOII
+        fp[F_CAP] = policy.overflow == "cap"
+        fp[F_ETA] = float(getattr(policy, "eta", 0.0))
+        wrong_for = np.zeros(n_tracks)
     else:
         return None
-    return Kernel(
-        int(code), fp, method, zeros_i, zeros_f, np.zeros(1, dtype=np.intp), np.zeros((0, m))
-    )
+    return Kernel(int(code), fp, method, np.zeros(m, dtype=np.intp), np.zeros(m),
+                  np.zeros(1, dtype=np.intp), np.zeros((0, m)), np.ones(m), wrong_for,
+                  t_first, t_last, t_rows, t_pos)  # fmt: skip
 
 
 #: One block of the node stage as the kernels take it, plus each node track's description.
@@ -121,9 +159,30 @@ def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
 
 @njit
 def _select(
-    pk: Any, fc: Any, prm: Any, cpi: int, t: int, p: int, available: Any, sel: IntArray
-) -> None:  # pragma: no cover - compiled
-    """Step 2 for a built-in policy."""
+    pk: Any, fc: Any, prm: Any, sn: Any, cpi: int, t: int, p: int, available: Any, sel: IntArray
+) -> int:  # pragma: no cover - compiled
+    """Step 2 for a built-in policy, into ``sel``; returns |K[t]| (C, but for the distributed
+    policies, in which the nodes that push form K[t])."""
+    n_sel = int(pk.fparams[F_CAPACITY])
+    if pk.code == Code.DIST_RANDOM or pk.code == Code.AOII:
+        m = available.shape[0]
+        u = pk.uniforms[p]
+        if pk.code == Code.DIST_RANDOM:
+            n = distributed.random_into(u[:m], pk.fparams[F_DELTA], sel)
+        else:
+            n = distributed.aoii_into(fc, sn.offsets[p], sn.offsets[p + 1], sn.track, sn.state,
+                                      sn.node_of, sn.target_of, pk.wrong_for, pk.theta, u[:m],
+                                      pk.fparams[F_THRESHOLD], sel)  # fmt: skip
+        if pk.fparams[F_CAP] != 0.0:
+            n = distributed.cap_into(sel, n, n_sel, u[m:])
+        return n
+    if pk.code == Code.ORACLE:
+        oracle.select_into(fc, cpi, sn.offsets[p], sn.offsets[p + 1], sn.track, sn.node_of,
+                           sn.target_of, pk.truth_first, pk.truth_last, pk.truth_rows,
+                           pk.truth_pos, pk.fparams[F_MISS], available, pk.fparams[F_ALPHA],
+                           sel[:n_sel])  # fmt: skip
+        return n_sel
+    sel = sel[:n_sel]
     if pk.code == Code.AOI:
         n_act = fc.counters[0]
         m = available.shape[0]
@@ -167,6 +226,7 @@ def _select(
         round_robin.select_into(pk.next_node[0] % available.shape[0], available.shape[0], sel)
     else:
         full.select_into(available, sel)
+    return n_sel
 
 
 @njit
@@ -179,6 +239,8 @@ def _observe(pk: Any, sel: IntArray, rep: Any) -> None:  # pragma: no cover - co
         )
     elif pk.code == Code.ROUND_ROBIN and sel.shape[0] > 0:
         pk.next_node[0] = sel[sel.shape[0] - 1] + 1
+    elif pk.code == Code.AOII:
+        distributed.adapt(pk.theta, sel, pk.fparams[F_DELTA], pk.fparams[F_ETA])
 
 
 @njit
@@ -202,13 +264,13 @@ def run_periods(
         cpi = sn.cpis[p]
         available = rec.available[i]
         fcm.poll(fc, sn.last_event[p], cpi, flag_hold, available)
-        _select(pk, fc, prm, cpi, i + 1, p, available, sel)
+        n = _select(pk, fc, prm, sn, cpi, i + 1, p, available, sel)
         fcm.apply(
             fc,
             prm,
             cpi,
             i,
-            sel,
+            sel[:n],
             lo,
             hi,
             sn.track,
@@ -220,7 +282,7 @@ def run_periods(
             rec,
             rep,
         )
-        _observe(pk, sel, rep)
+        _observe(pk, sel[:n], rep)
     return sn.cpis.shape[0]
 
 
@@ -308,6 +370,8 @@ class FCRun:
         The node tracks of the run.
     n_ids, n_periods
         Target ids and update periods of the run.
+    truth
+        The ground truth, for the ``oracle`` only.
     """
 
     def __init__(
@@ -318,16 +382,24 @@ class FCRun:
         tracks: NodeTracks,
         n_ids: int,
         n_periods: int,
+        truth: Any = None,
     ) -> None:
         sc = scenario
         self.scenario, self.policy, self.rng, self.tracks = sc, policy, rng, tracks
         self.name = type(policy).__name__
-        self.kernel = compiled_kernel(policy, sc)
+        self.kernel = compiled_kernel(policy, sc, tracks.size, truth)
+        if self.kernel is None and getattr(policy, "distributed", False):
+            raise ConfigError(
+                f"{self.name}: a distributed policy runs only as the class crnsim ships"
+            )
         self.fc = fcm.new_state(sc.n_nodes, n_ids)
         self.prm = fcm.fc_params(sc)
         per_period = max(int(sc.mean_targets) + 8, 16)
+        width = sc.n_nodes if self.kernel is not None and self.kernel.code in DISTRIBUTED else (
+            sc.n_selected
+        )  # fmt: skip
         self.rec = fcm.new_record(
-            n_periods, sc.n_selected, sc.n_nodes, min(n_periods, 1 << 14) * per_period
+            n_periods, width, sc.n_nodes, min(n_periods, 1 << 14) * per_period
         )
         self.observe = active_hook(policy, "observe")  # None: nothing to call after a period
         self.last_reports: Reports | None = None
@@ -351,6 +423,10 @@ class FCRun:
         if pk.code == Code.RANDOM:  # the same draws, in the same order, as Random.select
             pk = self.kernel = pk._replace(
                 uniforms=self.rng.random((n_periods, self.scenario.n_nodes))
+            )
+        elif pk.code in DISTRIBUTED:  # per node: whether to push, and its place under a cap
+            pk = self.kernel = pk._replace(
+                uniforms=self.rng.random((n_periods, 2 * self.scenario.n_nodes))
             )
         p = 0
         while p < n_periods:

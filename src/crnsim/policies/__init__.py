@@ -25,8 +25,10 @@ from crnsim.policies.base import (
     make_view,
     random_view,
 )
+from crnsim.policies.distributed import AoII, DistRandom
 from crnsim.policies.full import Full
 from crnsim.policies.info_gain import InfoGain
+from crnsim.policies.oracle import Oracle
 from crnsim.policies.random import Random
 from crnsim.policies.registry import available, build, label, lookup, register, resolve
 from crnsim.policies.round_robin import RoundRobin
@@ -39,6 +41,9 @@ register("random", Random)
 register("round-robin", RoundRobin)
 register("full", Full)
 register("info-gain", InfoGain)
+register("oracle", Oracle)
+register("dist-random", DistRandom)
+register("aoii", AoII)
 
 #: The built-in policies' names (every name :func:`available` lists is accepted).
 POLICY_NAMES = ("aoi", "ucb", "random", "round-robin", "full")
@@ -82,9 +87,12 @@ __all__ = [
     "UNKNOWN",
     "VISIBLE",
     "AoI",
+    "AoII",
     "BasePolicy",
+    "DistRandom",
     "Full",
     "InfoGain",
+    "Oracle",
     "Policy",
     "PolicyError",
     "Random",
