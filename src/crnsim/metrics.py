@@ -204,4 +204,6 @@ def summarize(periods: pd.DataFrame, peaks: pd.DataFrame) -> dict[str, float]:
         "mean_peak_age": float(peaks["peak_age"].mean()) if len(peaks) else float("nan"),
         "mean_missed": mean("n_missed"),
         "mean_gospa": mean("gospa"),
+        "mean_load": mean("load"),
+        "load_sd": float(periods["load"].std(ddof=0)) if len(periods) else float("nan"),
     }

@@ -76,7 +76,8 @@ class RunResult:
     _summary: dict[str, float] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, float]:
-        """mean_error, frac_under_5m, mean_age, mean_peak_age, mean_missed."""
+        """mean_error, frac_under_5m, mean_age, mean_peak_age, mean_missed, mean_gospa,
+        mean_load and load_sd (|K[t]|: C, except for the distributed policies)."""
         if not self._summary:
             self._summary = summarize(self.periods, self.peaks)
         return dict(self._summary)

@@ -38,6 +38,8 @@ METRICS = (
     "mean_peak_age",
     "mean_missed",
     "mean_gospa",
+    "mean_load",
+    "load_sd",
 )
 
 #: Per-run series stored per update period t = 1, 2, …
