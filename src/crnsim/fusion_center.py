@@ -165,30 +165,21 @@ def check_selection(selected: IntArray, n_nodes: int, chosen: BoolArray) -> int:
 
 @njit
 def apply(
-    fc: Any,
-    prm: FloatArray,
-    cpi: int,
-    period: int,
-    selected: IntArray,
-    snap_lo: int,
-    snap_hi: int,
-    snap_track: IntArray,
-    snap_state: FloatArray,
-    snap_cov: FloatArray,
-    node_of: IntArray,
-    target_of: IntArray,
-    sigma_of: FloatArray,
-    rec: Any,
-    rep: Any,
+    fc: Any, prm: FloatArray, sn: Any, p: int, period: int, selected: IntArray, rec: Any, rep: Any
 ) -> None:  # pragma: no cover - compiled
-    """Steps 3–8 of update period ``period`` (0-based) after CPI ``cpi``, and its record.
+    """Steps 3–8 of update period ``period`` (0-based in the run; ``p`` in the block ``sn``),
+    and its record.
 
-    ``selected`` (C,) is K[t], already checked. The snapshot rows ``snap_lo … snap_hi − 1``
-    are the tracks the nodes hold; ``node_of``, ``target_of``, ``sigma_of`` describe each
-    node track. The caller makes sure ``rec`` has room for ``counters[0] + snap_hi − snap_lo``
-    more track and peak rows, and ``rep`` for ``snap_hi − snap_lo`` rows. Fills ``rep``
-    with the reports, for the policy's ``observe``.
+    ``selected`` is K[t], already checked. ``sn`` (``crnsim.engine.loop.Snapshots``) holds
+    the block's snapshots: rows ``sn.offsets[p] … sn.offsets[p + 1] − 1`` are the tracks the
+    nodes hold after CPI ``sn.cpis[p]``; ``node_of``, ``target_of``, ``sigma_of`` describe
+    each node track. The caller makes sure ``rec`` has room (:func:`has_room`) and ``rep``
+    holds a snapshot's rows. Fills ``rep`` with the reports, for the policy's ``observe``.
     """
+    cpi = sn.cpis[p]
+    snap_lo, snap_hi = sn.offsets[p], sn.offsets[p + 1]
+    snap_track, snap_state, snap_cov = sn.track, sn.state, sn.cov
+    node_of, target_of, sigma_of = sn.node_of, sn.target_of, sn.sigma_of
     m = fc.last_selected.shape[0]
     last_cpi = fc.counters[1]
     elapsed = cpi - last_cpi if last_cpi >= 0 else 1
@@ -355,6 +346,16 @@ def apply(
     rec.counts[period, 4] = n_sel
     rep.n[0] = n_kept
     rep.n[1] = n_new
+
+
+@njit
+def has_room(fc: Any, sn: Any, p: int, rec: Any) -> bool:  # pragma: no cover - compiled
+    """Whether ``rec`` can take period ``p`` of ``sn``: its rows are at most the active
+    tracks plus the reports."""
+    need = fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p]
+    return (
+        rec.used[0] + need <= rec.track_id.shape[0] and rec.used[1] + need <= rec.peak_id.shape[0]
+    )
 
 
 def new_record(n_periods: int, n_selected: int, n_nodes: int, capacity: int) -> Any:

@@ -256,32 +256,14 @@ def run_periods(
     flag_hold = int(prm[fcm.P_FLAG_HOLD])
     sel = np.empty(n_sel, dtype=np.intp)
     for p in range(p_start, sn.cpis.shape[0]):
-        lo, hi = sn.offsets[p], sn.offsets[p + 1]
-        need = fc.counters[0] + hi - lo
-        if rec.used[0] + need > rec.track_id.shape[0] or rec.used[1] + need > rec.peak_id.shape[0]:
+        if not fcm.has_room(fc, sn, p, rec):
             return p
         i = first_period + p
         cpi = sn.cpis[p]
         available = rec.available[i]
         fcm.poll(fc, sn.last_event[p], cpi, flag_hold, available)
         n = _select(pk, fc, prm, sn, cpi, i + 1, p, available, sel)
-        fcm.apply(
-            fc,
-            prm,
-            cpi,
-            i,
-            sel[:n],
-            lo,
-            hi,
-            sn.track,
-            sn.state,
-            sn.cov,
-            sn.node_of,
-            sn.target_of,
-            sn.sigma_of,
-            rec,
-            rep,
-        )
+        fcm.apply(fc, prm, sn, p, i, sel[:n], rec, rep)
         _observe(pk, sel[:n], rep)
     return sn.cpis.shape[0]
 
@@ -315,9 +297,7 @@ def python_periods(
     flag_hold = int(prm[fcm.P_FLAG_HOLD])
     m = rec.available.shape[1]
     for p in range(p_start, sn.cpis.shape[0]):
-        lo, hi = sn.offsets[p], sn.offsets[p + 1]
-        need = fc.counters[0] + hi - lo
-        if rec.used[0] + need > rec.track_id.shape[0] or rec.used[1] + need > rec.peak_id.shape[0]:
+        if not fcm.has_room(fc, sn, p, rec):
             status[RESUME] = p
             return
         i = first_period + p
@@ -334,23 +314,7 @@ def python_periods(
         if problem:
             status[PROBLEM] = problem
             return
-        fcm.apply(
-            fc,
-            prm,
-            sn.cpis[p],
-            i,
-            sel,
-            lo,
-            hi,
-            sn.track,
-            sn.state,
-            sn.cov,
-            sn.node_of,
-            sn.target_of,
-            sn.sigma_of,
-            rec,
-            rep,
-        )
+        fcm.apply(fc, prm, sn, p, i, sel, rec, rep)
         status[APPLIED] = p
     status[RESUME] = sn.cpis.shape[0]
 
