@@ -86,6 +86,13 @@ def raw_record(cpi: IntArray, rec: Any) -> RawRecord:
     )
 
 
+def _row_lists(mask: BoolArray) -> list[list[int]]:
+    """The column indices of the True entries of each row of a (U, M) mask, as lists."""
+    rows, cols = np.nonzero(mask)
+    bounds = np.searchsorted(rows, np.arange(1, mask.shape[0]))
+    return [part.tolist() for part in np.split(cols, bounds)] if mask.shape[0] else []
+
+
 def build_tables(
     raw: RawRecord, truth: TargetHistory, scenario: Scenario | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -141,9 +148,7 @@ def build_tables(
             "selected": [
                 row[:n] for row, n in zip(raw.selected.tolist(), load.tolist(), strict=True)
             ],
-            "available": [
-                [k for k, flag in enumerate(row) if flag] for row in raw.available.tolist()
-            ],
+            "available": _row_lists(raw.available),
         }
     )
     errors = pd.DataFrame(
