@@ -28,6 +28,11 @@ them:
    ≤ 18× its time; peak memory of long and large runs, each in a fresh subprocess; a trivial
    Python policy ≤ 2× the built-in round-robin. --quick runs fewer seeds and smaller memory
    runs, and says so.
+6. The targets of issue 9: a default run of every built-in policy (and of a few notable
+   variants) ≤ 2× the default ``aoi`` run, all timed interleaved in the same rounds, with
+   each policy's mean load |K[t]|; and the cost of GOSPA, a default run with it against one
+   with ``crnsim.metrics.gospa_per_period`` replaced by a no-op (interleaved), ≤ 1.30×.
+   --quick runs fewer seeds and repeats.
 
 crnsim has one engine (numba-compiled steps); its ``engine=`` argument is accepted for old
 calls but every value runs the same code, so there is no engine column. Stone Soup and
@@ -62,6 +67,7 @@ import numpy as np
 
 import crnsim
 from crnsim import kalman
+from crnsim import metrics as crn_metrics
 from crnsim.nodes import NodeStage, simulate_nodes
 from crnsim.policies import AoI
 from crnsim.policies.aoi import METHODS, solve
@@ -81,7 +87,18 @@ GOALS = {
     "memory_long_mib": 1024.0,
     "memory_large_mib": 1536.0,
     "python_policy_ratio": 2.0,
+    "policy_ratio": 2.0,
+    "gospa_ratio": 1.30,
 }
+#: Issue 9's notable variants, timed beside every name of ``crnsim.policies.available()``.
+POLICY_VARIANTS = [
+    "aoi:hungarian",
+    "aoi:coverage",
+    "aoi:coverage-greedy",
+    "aoi:additive",
+    "aoi:index=whittle",
+    "aoii:overflow=cap",
+]
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -1014,6 +1031,190 @@ def print_report_targets(quick: bool, res: dict[str, Any], stages: dict[str, Any
     )
 
 
+# --- 6. the targets of issue 9 ---------------------------------------------------------------
+GOSPA_COLUMNS = ["gospa", "gospa_localisation", "gospa_missed", "gospa_false"]
+
+
+def bench_policies(quick: bool, problems: list[str]) -> dict[str, Any]:
+    """Every built-in policy's default run against ``aoi``'s, and the cost of GOSPA."""
+    sc = crnsim.Scenario()
+    names = list(crnsim.policies.available()) + POLICY_VARIANTS
+    seeds = list(range(2 if quick else 10))
+    repeat = 1 if quick else 3
+    res: dict[str, Any] = {"seeds": seeds, "repeats": repeat, "policies": names}
+
+    # (a) Per round (a repeat of a seed), every policy once, the order rotated by one each
+    # round: the policies share the load's drift instead of each meeting its own.
+    for name in names:
+        crnsim.simulate(sc, name, seed=0)  # warm-up: compiled steps, caches
+    wall: dict[str, dict[int, list[float]]] = {n: {s: [] for s in seeds} for n in names}
+    cpu: dict[str, dict[int, list[float]]] = {n: {s: [] for s in seeds} for n in names}
+    load: dict[str, dict[int, float]] = {n: {} for n in names}
+    rounds = [(r, s) for r in range(repeat) for s in seeds]
+    for i, (_, s) in enumerate(rounds):
+        k = i % len(names)
+        for name in names[k:] + names[:k]:
+            w0, c0 = time.perf_counter(), time.process_time()
+            run = crnsim.simulate(sc, name, seed=s)
+            cpu[name][s].append(time.process_time() - c0)
+            wall[name][s].append(time.perf_counter() - w0)
+            load[name][s] = float(run.periods["load"].mean())
+
+    def med(t: dict[int, list[float]]) -> float:
+        return statistics.median(statistics.median(v) for v in t.values())
+
+    base_wall, base_cpu = med(wall["aoi"]), med(cpu["aoi"])
+    rows = {}
+    for name in names:
+        w, c = med(wall[name]), med(cpu[name])
+        rows[name] = {
+            "wall_s": w,
+            "cpu_s": c,
+            "ratio": w / base_wall,
+            "cpu_ratio": c / base_cpu,
+            "mean_load": statistics.fmean(load[name].values()),
+            "per_seed_wall_s": {s: statistics.median(v) for s, v in wall[name].items()},
+            "builtin": name in crnsim.policies.available(),
+        }
+        rows[name]["met"] = rows[name]["ratio"] <= GOALS["policy_ratio"]
+    res["runs"] = rows
+    res["goal_ratio"] = GOALS["policy_ratio"]
+
+    # (b) GOSPA: the same default aoi run with and without it, in pairs whose order
+    # alternates (with, without / without, with) so that a drift in load cancels. Judged:
+    # the median of the per-pair ratios (the two runs of a pair are adjacent in time).
+    res["gospa"] = bench_gospa(sc, list(range(3 if quick else 10)), 3 if quick else 5)
+    res["gospa"]["goal_ratio"] = GOALS["gospa_ratio"]
+    res["gospa"]["met"] = res["gospa"]["ratio"] <= GOALS["gospa_ratio"]
+    for p in res["gospa"]["problems"]:
+        problems.append(p)
+    print_report_policies(quick, res)
+    return res
+
+
+def no_gospa(*args: Any) -> None:
+    """Stands in for ``crnsim.metrics.gospa_per_period``: leaves the output zeros."""
+
+
+def bench_gospa(sc: Any, seeds: list[int], pairs: int) -> dict[str, Any]:
+    real = crn_metrics.gospa_per_period
+    spent: list[float] = []
+
+    def timed_gospa(*args: Any) -> None:
+        t0 = time.perf_counter()
+        real(*args)
+        spent.append(time.perf_counter() - t0)
+
+    def run(with_gospa: bool, seed: int) -> tuple[tuple[float, float], Any]:
+        crn_metrics.gospa_per_period = real if with_gospa else no_gospa
+        try:
+            w0, c0 = time.perf_counter(), time.process_time()
+            out = crnsim.simulate(sc, "aoi", seed=seed)
+            return (time.perf_counter() - w0, time.process_time() - c0), out
+        finally:
+            crn_metrics.gospa_per_period = real
+
+    problems = []
+    # The stand-in must be what the run calls (else this measures nothing), and must change
+    # nothing but the GOSPA columns.
+    _, with_run = run(True, 0)
+    _, without_run = run(False, 0)
+    if not (without_run.periods[GOSPA_COLUMNS] == 0).all().all():
+        problems.append("replacing crnsim.metrics.gospa_per_period did not reach the run")
+    if not (with_run.periods["gospa"] > 0).any():
+        problems.append("a default run's gospa column is all zero")
+    rest = [c for c in with_run.periods.columns if c not in GOSPA_COLUMNS]
+    same = with_run.periods[rest].equals(without_run.periods[rest]) and all(
+        getattr(with_run, n).equals(getattr(without_run, n)) for n in ("errors", "peaks", "nodes")
+    )
+    if not same:
+        problems.append("a run without GOSPA differs from one with it beyond the GOSPA columns")
+
+    with_t: dict[int, list[tuple[float, float]]] = {s: [] for s in seeds}
+    without_t: dict[int, list[tuple[float, float]]] = {s: [] for s in seeds}
+    for i in range(pairs):
+        for s in seeds:
+            order = (True, False) if (i + s) % 2 == 0 else (False, True)
+            for flag in order:
+                (with_t if flag else without_t)[s].append(run(flag, s)[0])
+    # The GOSPA call alone, timed inside one run per seed.
+    crn_metrics.gospa_per_period = timed_gospa
+    try:
+        for s in seeds:
+            crnsim.simulate(sc, "aoi", seed=s)
+    finally:
+        crn_metrics.gospa_per_period = real
+
+    def med(t: dict[int, list[tuple[float, float]]], i: int) -> float:
+        return statistics.median(statistics.median(x[i] for x in v) for v in t.values())
+
+    w, wo = med(with_t, 0), med(without_t, 0)
+    return {
+        "seeds": seeds,
+        "pairs": pairs,
+        "with_s": w,
+        "without_s": wo,
+        "with_cpu_s": med(with_t, 1),
+        "without_cpu_s": med(without_t, 1),
+        "ratio_of_medians": w / wo,
+        "cpu_ratio_of_medians": med(with_t, 1) / med(without_t, 1),
+        "ratio": statistics.median(
+            a[0] / b[0] for s in seeds for a, b in zip(with_t[s], without_t[s], strict=True)
+        ),
+        "cpu_ratio": statistics.median(
+            a[1] / b[1] for s in seeds for a, b in zip(with_t[s], without_t[s], strict=True)
+        ),
+        "gospa_call_s": statistics.median(spent),
+        "without_equals_with_but_gospa": same,
+        "problems": problems,
+    }
+
+
+def print_report_policies(quick: bool, res: dict[str, Any]) -> None:
+    rows = []
+    for name, r in res["runs"].items():
+        rows.append(
+            [
+                name if r["builtin"] else f"  {name}",
+                f"{r['mean_load']:.2f}",
+                fmt(1e3 * r["wall_s"], 1),
+                fmt(1e3 * r["cpu_s"], 1),
+                f"{r['ratio']:.2f}×",
+                f"{r['cpu_ratio']:.2f}×",
+                verdict(r["met"]),
+            ]
+        )
+    n, rep = len(res["seeds"]), res["repeats"]
+    print_table(
+        "6. Targets of issue 9 (item 6): each policy ≤ "
+        f"{res['goal_ratio']:.0f}× aoi's" + (" — reduced with --quick" if quick else ""),
+        ["policy", "load", "wall ms", "CPU ms", "÷ aoi", "CPU ÷", ""],
+        rows,
+    )
+    print(
+        f"  Scenario(), C = 5, 2000 CPIs. Median over seeds 0…{n - 1} of each seed's median\n"
+        f"  of {rep}, after a warm-up; every policy runs once per round, the rounds\n"
+        "  interleaving the policies (order rotated each round). ÷ aoi is judged (wall);\n"
+        "  CPU ÷ is the same ratio in CPU time. load: mean |K[t]|, the reports polled or\n"
+        "  pushed per update period (C for a central policy, M for full; a distributed\n"
+        "  policy's varies). Indented: variants of a built-in."
+    )
+    g = res["gospa"]
+    npairs = len(g["seeds"]) * g["pairs"]
+    print(
+        f"  GOSPA: a default aoi run with it ÷ with gospa_per_period a no-op, median of\n"
+        f"    {npairs} interleaved pairs' ratios: {g['ratio']:.2f}× (goal ≤ "
+        f"{g['goal_ratio']:.2f}×, {verdict(g['met'])}); in CPU time {g['cpu_ratio']:.2f}×.\n"
+        f"    Medians {1e3 * g['with_s']:.1f} ms with, {1e3 * g['without_s']:.1f} ms without "
+        f"({g['ratio_of_medians']:.2f}×; CPU {1e3 * g['with_cpu_s']:.1f} ÷ "
+        f"{1e3 * g['without_cpu_s']:.1f} ms);\n"
+        f"    the call itself {1e3 * g['gospa_call_s']:.2f} ms per run. Seeds 0…"
+        f"{len(g['seeds']) - 1}, {g['pairs']} pairs each,\n"
+        "    the order within a pair alternating. Without GOSPA the tables are otherwise\n"
+        "    " + ("equal" if g["without_equals_with_but_gospa"] else "DIFFERENT") + " (checked)."
+    )
+
+
 # --- main -----------------------------------------------------------------------------------
 def main() -> None:
     ap = argparse.ArgumentParser(
@@ -1041,6 +1242,7 @@ def main() -> None:
         "scaling": lambda: bench_scaling(args.quick),
         "aoi_solver": lambda: bench_aoi(args.quick),
         "targets": lambda: bench_targets(args.quick, problems),
+        "policies": lambda: bench_policies(args.quick, problems),
     }
     busy = []
     for name, run in sections.items():
