@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -12,6 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from crnsim.errors import ConfigError
 
 
 def write_atomic(path: Path, write: Callable[[Path], Any]) -> None:
@@ -59,3 +62,52 @@ def staged_directory(out: Path) -> Iterator[Path]:
             os.replace(item, target)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+#: Largest config or sweep file crnsim reads (bytes).
+MAX_CONFIG_BYTES = 2**20
+
+
+def os_reason(exc: OSError) -> str:
+    """The one-line reason of an OSError ('no such file or directory', ...)."""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    return text[:1].lower() + text[1:]
+
+
+def read_regular_file(path: str | Path, max_bytes: int = MAX_CONFIG_BYTES) -> bytes:
+    """The bytes of ``path``, which must be a regular file of at most ``max_bytes``.
+
+    Opened with O_NONBLOCK (a FIFO neither blocks the open nor is read) and checked with
+    fstat before any read, so a device, a FIFO or a socket is refused, never read. Every
+    failure is a one-line :class:`ConfigError` naming the path and the reason.
+    """
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot open: {os_reason(exc)}") from None
+    except ValueError as exc:  # an embedded NUL byte
+        raise ConfigError(f"{p!r}: not a valid path ({exc})") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise ConfigError(f"{p}: is a directory, not a file")
+        if not stat.S_ISREG(info.st_mode):
+            raise ConfigError(f"{p}: not a regular file (a device, FIFO or socket)")
+        if info.st_size > max_bytes:
+            raise ConfigError(f"{p}: too large ({info.st_size} bytes; at most {max_bytes})")
+        os.set_blocking(fd, True)
+        chunks, size = [], 0
+        while size <= max_bytes:
+            chunk = os.read(fd, max_bytes + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > max_bytes:
+            raise ConfigError(f"{p}: too large (more than {max_bytes} bytes)")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {os_reason(exc)}") from None
+    finally:
+        os.close(fd)

@@ -2,6 +2,11 @@
 
 Defaults are the paper's Table I and ``MODEL.md``. Every field's doc names the paper's symbol
 and unit, so readers of the paper can map one to the other (see ``docs/model.md``).
+
+Types are strict: a bool is not an integer, a string is not a number, a float is not an
+integer (NumPy scalars are taken as the Python numbers they hold). Every field has a range,
+finite and bounded so that no run overflows (``docs/reliability.md``); what a scenario costs
+as a whole is checked by :func:`crnsim.limits.check_memory` before it runs.
 """
 
 from __future__ import annotations
@@ -10,9 +15,13 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from crnsim.errors import ConfigError
+
+#: Largest mean number of live targets N̄ = p_s / p_r a scenario may ask for.
+MAX_MEAN_TARGETS = 1e7
 
 
 class Scenario(BaseModel):
@@ -24,30 +33,38 @@ class Scenario(BaseModel):
     """
 
     model_config = ConfigDict(
-        frozen=True, extra="forbid", validate_default=True, allow_inf_nan=False
+        frozen=True, extra="forbid", validate_default=True, allow_inf_nan=False, strict=True
     )
 
     # --- network --------------------------------------------------------------------------
-    n_nodes: int = Field(15, ge=1, description="M, number of radar nodes.")
+    n_nodes: int = Field(15, ge=1, le=10_000, description="M, number of radar nodes.")
     capacity: int = Field(
-        5, ge=1, description="C, nodes polled per update period; C >= M is full feedback."
+        5,
+        ge=1,
+        le=10_000,
+        description="C, nodes polled per update period; C >= M is full feedback.",
     )
 
     # --- targets --------------------------------------------------------------------------
     birth_rate: float = Field(
-        0.1, ge=0.0, description="p_s, mean number of new targets per CPI (Poisson)."
+        0.1, ge=0.0, le=10_000.0, description="p_s, mean number of new targets per CPI (Poisson)."
     )
     retire_prob: float = Field(
-        0.005, gt=0.0, le=1.0, description="p_r, probability per CPI that a target retires."
+        0.005, ge=1e-9, le=1.0, description="p_r, probability per CPI that a target retires."
     )
     turn_prob: float = Field(
         0.01, ge=0.0, le=1.0, description="p_t (p_v), probability per CPI of a new velocity."
     )
     region_size: float = Field(
-        1000.0, gt=0.0, description="L, side of the square region [0, L]^2 where births appear (m)."
+        1000.0,
+        gt=0.0,
+        le=1e9,
+        description="L, side of the square region [0, L]^2 where births appear (m).",
     )
-    speed_min: float = Field(1.0, ge=0.0, description="v_min, lowest target speed (m/CPI).")
-    speed_max: float = Field(5.0, ge=0.0, description="v_max, highest target speed (m/CPI).")
+    speed_min: float = Field(1.0, ge=0.0, le=1e6, description="v_min, lowest target speed (m/CPI).")
+    speed_max: float = Field(
+        5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/CPI)."
+    )
     initial_scene: Literal["steady", "empty"] = Field(
         "steady",
         description="'steady': start with Poisson(N̄ = p_s/p_r) targets; "
@@ -62,22 +79,31 @@ class Scenario(BaseModel):
         0.2, ge=0.0, le=1.0, description="p_o, probability that a node can see a new target."
     )
     variance_shape: float = Field(
-        2.0, gt=0.0, description="a, shape of the inverse-gamma measurement variance σ_kj."
+        2.0, ge=0.1, le=1e6, description="a, shape of the inverse-gamma measurement variance σ_kj."
     )
     variance_scale: float = Field(
-        1.0, gt=0.0, description="b, scale of the inverse-gamma measurement variance σ_kj (m²)."
+        1.0,
+        ge=1e-6,
+        le=1e12,
+        description="b, scale of the inverse-gamma measurement variance σ_kj (m²).",
     )
     process_noise: float = Field(
-        0.05, ge=0.0, description="q, constant-velocity process-noise intensity (m²/CPI⁴)."
+        0.05, ge=0.0, le=1e6, description="q, constant-velocity process-noise intensity (m²/CPI⁴)."
     )
     flag_threshold: float = Field(
-        5.0, ge=0.0, description="d_I, innovation that makes a CPI interesting (m)."
+        5.0, ge=0.0, le=1e12, description="d_I, innovation that makes a CPI interesting (m)."
     )
     flag_hold: int = Field(
-        10, ge=1, description="a_max, CPIs a raised flag A_k is held without a new event."
+        10,
+        ge=1,
+        le=10_000_000,
+        description="a_max, CPIs a raised flag A_k is held without a new event.",
     )
     track_timeout: int = Field(
-        3, ge=1, description="τ, missed measurements after which a node retires a track."
+        3,
+        ge=1,
+        le=10_000_000,
+        description="τ, missed measurements after which a node retires a track.",
     )
     timeout_unit: Literal["cpi", "update"] = Field(
         "cpi",
@@ -109,9 +135,15 @@ class Scenario(BaseModel):
     )
 
     # --- track-sensitive AoI weights --------------------------------------------------------
-    alpha: float = Field(0.01, description="α, weight discount for a node without a flag.")
-    beta: float = Field(1.0, description="β, exploration weight when visibility is unknown.")
-    gamma: float = Field(-1.0, description="γ, penalty for a track the node cannot see.")
+    alpha: float = Field(
+        0.01, ge=-1e6, le=1e6, description="α, weight discount for a node without a flag."
+    )
+    beta: float = Field(
+        1.0, ge=-1e6, le=1e6, description="β, exploration weight when visibility is unknown."
+    )
+    gamma: float = Field(
+        -1.0, ge=-1e6, le=1e6, description="γ, penalty for a track the node cannot see."
+    )
 
     # --- what is measured ---------------------------------------------------------------------
     gospa_cutoff: float = Field(
@@ -122,14 +154,27 @@ class Scenario(BaseModel):
     gospa_order: float = Field(2.0, ge=1.0, description="p, GOSPA order (p = 2: RMS-like).")
 
     # --- time -----------------------------------------------------------------------------
-    n_cpi: int = Field(2000, ge=1, description="Number of CPIs n simulated.")
-    dt: float = Field(1.0, gt=0.0, description="CPI duration (time unit of speeds).")
+    n_cpi: int = Field(2000, ge=1, le=10_000_000, description="Number of CPIs n simulated.")
+    dt: float = Field(1.0, ge=1e-6, le=1e6, description="CPI duration (time unit of speeds).")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numpy_scalars(cls, data: Any) -> Any:
+        """NumPy scalars as the Python numbers they hold (np.bool_ stays a bool)."""
+        if isinstance(data, dict):
+            return {k: v.item() if isinstance(v, np.generic) else v for k, v in data.items()}
+        return data
 
     @model_validator(mode="after")
     def _check_speeds(self) -> Scenario:
         if self.speed_min > self.speed_max:
             raise ValueError(
                 f"speed_min ({self.speed_min}) must not exceed speed_max ({self.speed_max})"
+            )
+        if self.mean_targets > MAX_MEAN_TARGETS:
+            raise ValueError(
+                f"birth_rate / retire_prob = {self.mean_targets:.3g} mean live targets, more "
+                f"than {MAX_MEAN_TARGETS:.0e}"
             )
         return self
 
@@ -186,20 +231,18 @@ class Scenario(BaseModel):
 
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file, turning every failure into a one-line :class:`ConfigError`."""
+    from crnsim.io import read_regular_file
+
     p = Path(path)
+    raw = read_regular_file(p)  # a regular file of at most 1 MiB, or a one-line ConfigError
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a directory, not a TOML file") from None
-    except PermissionError:
-        raise ConfigError(f"{p}: not readable (permission denied)") from None
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file") from None
+        raise ConfigError(f"{p}: not a text file (not UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+        raise ConfigError(f"{p}: malformed TOML: {str(exc).splitlines()[0]}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: malformed TOML: nested too deeply") from None
 
 
 def _one_line(exc: ValidationError) -> str:
@@ -209,10 +252,25 @@ def _one_line(exc: ValidationError) -> str:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown field"
+    elif err["type"] in _TYPE_ERRORS:
+        given = err.get("input")
+        shown = repr(given)
+        if len(shown) > 40:
+            shown = shown[:37] + "..."
+        msg = f"{msg}, got {type(given).__name__} {shown}"
     text = f"field {loc!r}: {msg}" if loc else msg
-    if not loc and "speed_min" in msg:
-        text = f"field 'speed_min': {msg}"
+    if not loc:
+        for name in ("speed_min", "birth_rate"):
+            if name in msg:
+                text = f"field {name!r}: {msg}"
+                break
     more = len(exc.errors()) - 1
     if more:
         text += f" (and {more} more)"
     return text.replace("\n", " ")
+
+
+#: Pydantic error types that mean "wrong type" (the message then names the type given).
+_TYPE_ERRORS = frozenset(
+    {"int_type", "float_type", "bool_type", "string_type", "literal_error", "int_from_float"}
+)

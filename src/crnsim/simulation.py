@@ -17,6 +17,7 @@ import pandas as pd
 
 from crnsim.engine.loop import FCRun
 from crnsim.errors import ConfigError
+from crnsim.limits import check_memory, check_seed
 from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
 from crnsim.nodes import NodeBlock, NodeHistory, NodeStage, NodeTracks, simulate_nodes
 from crnsim.policies import Full, Policy, resolve
@@ -112,7 +113,7 @@ def simulate(
         A policy spec (``"aoi"``, ``"ucb:c=2"``, ``"mymodule:MyPolicy"``, ...) or an object
         with ``select(view, rng)``. ``reset()`` is called on it first, if present.
     seed
-        Fixes the run bit for bit.
+        Fixes the run bit for bit: an integer from 0 to 2**64 − 1 (None is refused).
     trace
         Also keep per-CPI tables of truth, measurements, node tracks and flags.
     engine
@@ -120,7 +121,9 @@ def simulate(
         compiled engine (crnsim has a single implementation of each step).
     """
     check_engine(engine)
+    seed = check_seed(seed)  # before any work: an int in [0, 2**64 - 1], never None
     sc = scenario if scenario is not None else Scenario()
+    check_memory(sc, trace=trace)
     return simulate_group([sc], [policy], seed, trace=trace)[0]
 
 

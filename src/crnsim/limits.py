@@ -1,0 +1,178 @@
+"""What crnsim can run on this machine: seeds, memory and worker counts, checked up front.
+
+Every Scenario field has a static range (in :mod:`crnsim.scenario`) that keeps the arithmetic
+finite; what remains is the *size* of a run, which only the product of fields tells. A run's
+memory grows with the live target-CPIs × nodes × p_o (measurements and tracks), with the
+update periods × target ids (the compiled fusion center's buffers) and with CPIs × nodes
+(flags). :func:`estimate_bytes` adds these up with per-row costs measured on crnsim 0.1.0
+(rounded up), and :func:`check_memory` refuses a run that would need more memory than the
+machine has available, before any work starts (``docs/reliability.md``).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from crnsim.errors import ConfigError
+
+if TYPE_CHECKING:
+    from crnsim.scenario import Scenario
+
+#: Seeds are integers in [0, MAX_SEED] (NumPy's SeedSequence takes any non-negative integer;
+#: this bound keeps a seed one unsigned 64-bit word, as stored in the result tables).
+MAX_SEED = 2**64 - 1
+
+#: Bytes per (node, live target, CPI) measurement row, and per snapshot row when the row
+#: falls in an update period (measured peak ≈ 90–270 B; rounded up).
+BYTES_PER_MEASUREMENT = 110.0
+BYTES_PER_SNAPSHOT = 160.0
+#: Extra bytes per measurement row with ``trace=True`` (measured ≈ 250–380 B).
+BYTES_PER_TRACE_ROW = 400.0
+#: Bytes per live target-CPI of ground truth (position, velocity, ids, turns).
+BYTES_PER_TARGET_CPI = 100.0
+#: Bytes per (update period, target id) of the compiled fusion center's output buffers.
+BYTES_PER_PERIOD_ID = 48.0
+#: Bytes per (CPI, node): interesting-CPI flags and the last-event index.
+BYTES_PER_CPI_NODE = 16.0
+#: Bytes per (target id, node): visibility and variance drawn at birth.
+BYTES_PER_ID_NODE = 24.0
+#: Fixed overhead of a run (tables, interpreter-side objects).
+BYTES_BASE = 16 * 2**20
+
+GIB = 2**30
+
+
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """``seed`` as an int; ConfigError naming ``name`` unless an integer in [0, MAX_SEED].
+
+    A bool is not an integer here, and None is refused: a run without a seed could not be
+    reproduced.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ConfigError(
+            f"{name}: must be an integer from 0 to 2**64 - 1, got {type(seed).__name__} "
+            f"{_short(seed)}"
+        )
+    value = int(seed)
+    if not 0 <= value <= MAX_SEED:
+        raise ConfigError(f"{name}: must be an integer from 0 to 2**64 - 1, got {_short(value)}")
+    return value
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def expected_sizes(sc: Scenario) -> dict[str, float]:
+    """Expected counts that set a run's cost: live target-CPIs, target ids, update periods,
+    and measurement rows (live target-CPIs × nodes × p_o)."""
+    live = max(sc.mean_targets, sc.birth_rate)  # a target lives in its birth CPI at least
+    initial = sc.mean_targets if sc.initial_scene == "steady" else 0.0
+    target_cpis = live * sc.n_cpi
+    return {
+        "target_cpis": target_cpis,
+        "target_ids": initial + sc.birth_rate * sc.n_cpi,
+        "update_periods": sc.update_prob * sc.n_cpi,
+        "measurements": target_cpis * sc.n_nodes * sc.observe_prob,
+    }
+
+
+def estimate_bytes(sc: Scenario, *, trace: bool = False) -> float:
+    """About how many bytes one run of ``sc`` needs at its peak (an upper estimate)."""
+    n = expected_sizes(sc)
+    total = (
+        BYTES_BASE
+        + BYTES_PER_TARGET_CPI * n["target_cpis"]
+        + n["measurements"] * (BYTES_PER_MEASUREMENT + BYTES_PER_SNAPSHOT * sc.update_prob)
+        + BYTES_PER_PERIOD_ID * n["update_periods"] * n["target_ids"]
+        + BYTES_PER_CPI_NODE * sc.n_cpi * sc.n_nodes
+        + BYTES_PER_ID_NODE * n["target_ids"] * sc.n_nodes
+    )
+    if trace:
+        total += BYTES_PER_TRACE_ROW * n["measurements"] + 2 * BYTES_PER_TARGET_CPI * (
+            n["target_cpis"] + sc.n_cpi * sc.n_nodes
+        )
+    return float(total)
+
+
+def available_memory() -> int:
+    """Bytes of memory this process can still get: MemAvailable, or the cgroup's limit."""
+    found = []
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as fh:
+            limit = fh.read().strip()
+        with open("/sys/fs/cgroup/memory.current", encoding="ascii") as fh:
+            used = int(fh.read().strip())
+        if limit != "max":
+            found.append(max(int(limit) - used, 0))
+    except (OSError, ValueError):
+        pass
+    if not found:
+        try:
+            found.append(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError):  # pragma: no cover - no sysconf
+            return 2**62
+    return min(found)
+
+
+def check_memory(
+    sc: Scenario, *, trace: bool = False, copies: int = 1, what: str = "this scenario"
+) -> float:
+    """Refuse (ConfigError) a run whose estimate × ``copies`` exceeds the available memory.
+
+    ``copies`` is the number of runs held at once (one per worker of a sweep). Returns the
+    estimate of one run, in bytes.
+    """
+    need = estimate_bytes(sc, trace=trace)
+    have = available_memory()
+    if need * copies > have:
+        n = expected_sizes(sc)
+        per = f" × {copies} workers" if copies > 1 else ""
+        raise ConfigError(
+            f"{what} needs about {_gib(need * copies)} of memory{per} "
+            f"({sc.n_nodes} nodes × ~{n['target_cpis'] / sc.n_cpi:.3g} live targets × "
+            f"{sc.n_cpi} CPIs{', traced' if trace else ''}), this machine has "
+            f"{_gib(have)} available; see docs/reliability.md"
+        )
+    return need
+
+
+def _gib(n: float) -> str:
+    return f"{n / GIB:.3g} GiB" if n >= 0.1 * GIB else f"{n / 2**20:.3g} MiB"
+
+
+def usable_cores() -> int:
+    """All cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def cap_workers(workers: int | None, *, note: Any = None) -> int:
+    """Worker processes to start on this machine: ``workers``, at most the usable cores.
+
+    A request above the cores is capped and ``note(message)`` is called with a one-line
+    explanation (more processes than cores only share them, at the cost of their memory).
+    """
+    cores = usable_cores()
+    if workers is None:
+        return cores
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise ConfigError(f"--workers must be an integer of at least 1, got {workers!r}")
+    if workers > cores:
+        if note is not None:
+            note(f"--workers {workers}: this machine has {cores} usable cores; using {cores}")
+        return cores
+    return int(workers)
