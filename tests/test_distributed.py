@@ -83,7 +83,7 @@ def test_a_scheduler_fills_the_store_that_resume_reads(scheduler, tmp_path, monk
     )
     names = sorted(t.name for t in make_tasks(small_grid(runs=6)))
     assert sorted(seen) == names  # each task once
-    assert sum(advanced) == len(names)  # the bar advanced once per task
+    assert sum(advanced) == small_grid(runs=6).n_simulations  # it counts simulations
     assert sorted(p.stem for p in (tmp_path / ".store").glob("g*.parquet")) == names
     again = []
     resumed = run_grid(
@@ -139,8 +139,8 @@ def test_an_unreachable_scheduler_is_one_line_exit_2(monkeypatch, tmp_path):
         (["--backend", "spark"], "--backend must be one of local, dask"),
         (["--backend", "local", "--scheduler", "tcp://h:1"], "--scheduler needs --backend dask"),
         (["--scheduler", "tcp://h:1", "--workers", "2"], "--workers starts a local cluster"),
-        (["--backend", "dask", "--workers", "0"], "--workers must be at least 1"),
-        (["--block-seconds", "0"], "--block-seconds must be positive"),
+        (["--backend", "dask", "--workers", "0"], "--workers must be an integer of at least 1"),
+        (["--block-seconds", "0"], "--block-seconds must be a number in"),
     ],
 )
 def test_contradictory_backend_options_exit_2(tmp_path, args, needle):

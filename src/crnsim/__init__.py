@@ -10,10 +10,15 @@ fusion center hears only C of them per update period, chosen by a selection poli
 ['frac_under_5m', 'mean_age', 'mean_error', 'mean_missed', 'mean_peak_age']
 """
 
+from importlib.metadata import PackageNotFoundError, version
+
+try:  # one source of the version: the package metadata (pyproject.toml)
+    __version__ = version("crnsim")
+except PackageNotFoundError:  # pragma: no cover - run from a source tree, not installed
+    __version__ = "0+unknown"
+
 from crnsim.errors import ConfigError
 from crnsim.scenario import Scenario
 from crnsim.simulation import RunResult, simulate
-
-__version__ = "0.1.0"
 
 __all__ = ["ConfigError", "RunResult", "Scenario", "__version__", "simulate"]

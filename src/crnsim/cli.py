@@ -181,12 +181,20 @@ def run(
             help="Kept for old scripts: auto, numpy and numba all run the one compiled engine."
         ),
     ] = "auto",
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace the results of an earlier run in --out.")
+    ] = False,
 ) -> None:
     """Simulate one run and print its summary (mean error, tracks under 5 m, ages, misses)."""
-    from crnsim.io import staged_directory, write_json, write_parquet
+    from contextlib import ExitStack
+
+    from crnsim.io import results_folder
+    from crnsim.limits import check_memory, check_seed
     from crnsim.simulation import simulate
 
+    stack = ExitStack()
     try:
+        seed = check_seed(seed, "--seed")
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(
             policy, method=method, age=age, reward=reward, exploration=exploration
@@ -194,10 +202,19 @@ def run(
         from crnsim.simulation import check_engine
 
         check_engine(engine)
+        check_memory(sc, trace=trace)
+        folder = None if out is None else stack.enter_context(results_folder(out, force=force))
     except ConfigError as exc:
+        stack.close()
         fail(str(exc))
     name = policy_label(pol)
-    result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
+    with stack:
+        result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
+        try:
+            if folder is not None:
+                write_run(folder, result, name=name, seed=seed)
+        except ConfigError as exc:
+            fail(str(exc))
     note = None
     if result.scenario.full_feedback:
         note = f"C = {result.scenario.capacity} ≥ M = {result.scenario.n_nodes}: full feedback."
@@ -209,9 +226,15 @@ def run(
             note,
         )
     )
-    if out is None:
-        return
-    with staged_directory(out) as stage:
+    if out is not None:
+        console.print(f"wrote {out}")
+
+
+def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
+    """The tables of one run into a results folder, replacing its old ones in one step."""
+    from crnsim.io import write_json, write_parquet
+
+    with folder.staged() as stage:
         write_parquet(result.periods, stage / "periods.parquet")
         write_parquet(result.errors, stage / "errors.parquet")
         write_parquet(result.peaks, stage / "peaks.parquet")
@@ -227,9 +250,8 @@ def run(
             stage / "scenario.json",
         )
         if result.trace is not None:
-            for name, table in result.trace.items():
-                write_parquet(table, stage / f"{name}.parquet")
-    console.print(f"wrote {out}")
+            for stem, table in result.trace.items():
+                write_parquet(table, stage / f"{stem}.parquet")
 
 
 Workers = Annotated[
@@ -250,6 +272,12 @@ Scheduler = Annotated[
         help="Address of a running Dask scheduler, e.g. tcp://host:8786 (implies --backend "
         "dask). Without it, --backend dask starts a local cluster of --workers processes.",
         show_default=False,
+    ),
+]
+Force = Annotated[
+    bool,
+    typer.Option(
+        "--force", help="Replace the results in --out (only files crnsim wrote are deleted)."
     ),
 ]
 BlockSeconds = Annotated[
@@ -276,6 +304,7 @@ def reproduce(
     backend: Backend = None,
     scheduler: Scheduler = None,
     block_seconds: BlockSeconds = BLOCK_SECONDS,
+    force: Force = False,
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold."""
     from crnsim.reproduce import run_reproduce
@@ -291,6 +320,7 @@ def reproduce(
             backend=backend,
             scheduler=scheduler,
             block_seconds=block_seconds,
+            force=force,
         )
     except ConfigError as exc:
         fail(str(exc))
@@ -328,6 +358,10 @@ def sweep(
     backend: Backend = None,
     scheduler: Scheduler = None,
     block_seconds: BlockSeconds = BLOCK_SECONDS,
+    force: Force = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Run a grid of more than 100,000 simulations.")
+    ] = False,
 ) -> None:
     """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
     from crnsim.experiments import load_sweep
@@ -344,6 +378,8 @@ def sweep(
             backend=backend,
             scheduler=scheduler,
             block_seconds=block_seconds,
+            force=force,
+            yes=yes,
         )
     except ConfigError as exc:
         fail(str(exc))
@@ -355,8 +391,17 @@ def sweep(
     console.print(f"wrote {res['out']}")
 
 
+def _terminate(signum: int, frame: object) -> None:
+    """SIGTERM (and SIGHUP) as Ctrl-C: every cleanup of an interrupt runs (no .tmp left)."""
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """Entry point of the ``crnsim`` command."""
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _terminate)
     try:
         app()
     except KeyboardInterrupt:

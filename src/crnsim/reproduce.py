@@ -19,6 +19,7 @@ from scipy import stats
 
 from crnsim import __version__
 from crnsim.experiments import BLOCK_SECONDS, METRICS, THRESHOLDS, Grid, run_grid, run_seed
+from crnsim.limits import check_seed
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate
 
@@ -263,15 +264,57 @@ def run_reproduce(
     scheduler: str | None = None,
     block_seconds: float = BLOCK_SECONDS,
     progress: bool = True,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Reproduce every figure of the paper into ``out``; return a summary for the console.
 
     Writes each figure as PNG and PDF with its data as Parquet, ``runs.parquet``,
     ``report.md`` and ``report.html``. Finished runs are kept in ``out/.store`` as they
     complete, so ``resume=True`` continues an interrupted reproduction. ``workers``,
-    ``backend``, ``scheduler`` and ``block_seconds`` are those of
-    :func:`crnsim.experiments.run_grid`.
+    ``backend``, ``scheduler``, ``block_seconds`` and ``force`` are those of
+    :func:`crnsim.experiments.run_grid`. ``out`` is locked while it runs, and the new files
+    replace the old ones in one step at the end (never a mix of two reproductions).
     """
+    from crnsim.errors import ConfigError
+    from crnsim.experiments.runner import grid_folder
+
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise ConfigError(f"--runs must be at least 1, got {runs}")
+    check_seed(seed, "--seed")
+    base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
+    grid = paper_grid(base, min(runs, QUICK["runs"]) if quick else runs, seed)
+    with grid_folder(
+        grid,
+        out,
+        resume=resume,
+        force=force,
+        workers=workers,
+        backend=backend,
+        scheduler=scheduler,
+        block_seconds=block_seconds,
+    ) as folder:
+        res = _reproduce(folder, runs=runs, workers=workers, resume=resume, quick=quick,
+                         seed=seed, backend=backend, scheduler=scheduler,
+                         block_seconds=block_seconds, progress=progress)  # fmt: skip
+    res["out"] = folder.path
+    res["report"] = tuple(folder.path / Path(p).name for p in res["report"])
+    return res
+
+
+def _reproduce(
+    folder: Any,
+    *,
+    runs: int,
+    workers: int | None,
+    resume: bool,
+    quick: bool,
+    seed: int,
+    backend: str | None,
+    scheduler: str | None,
+    block_seconds: float,
+    progress: bool,
+) -> dict[str, Any]:
+    """:func:`run_reproduce` in a locked results folder; files go to ``folder.stage()``."""
     from crnsim.claims import evaluate_claims
     from crnsim.errors import ConfigError
     from crnsim.experiments import default_workers, resolve_backend
@@ -285,7 +328,7 @@ def run_reproduce(
     if quick:
         runs = min(runs, QUICK["runs"])
     base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
-    n_workers = None if scheduler is not None else workers or default_workers()
+    n_workers = None if scheduler is not None else min(workers or 10**9, default_workers())
     if scheduler is not None:
         where = f"the Dask cluster at {scheduler}"
     elif backend == "dask":
@@ -295,7 +338,7 @@ def run_reproduce(
     t0 = time.perf_counter()
     table = run_grid(
         paper_grid(base, runs, seed),
-        out=out,
+        out=folder,
         workers=n_workers,
         resume=resume,
         backend=backend,
@@ -308,7 +351,7 @@ def run_reproduce(
     track, info = single_track(base, run_seed(seed, 0), trace)
     track.attrs.update(info)
     data = {"fig1_single_track": track, **data, "turn_flags": turn_flags(trace, base)}
-    out = Path(out)
+    out = folder.stage()
     for stem, df in data.items():
         write_parquet(df, out / f"{stem}.parquet")
     figures = plot_all(data, out, base.n_nodes)

@@ -23,6 +23,7 @@ import numpy as np
 
 from crnsim import __version__
 from crnsim.errors import ConfigError
+from crnsim.limits import MAX_SEED, check_seed
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
 from crnsim.simulation import FC_FIELDS
@@ -44,6 +45,13 @@ METRICS = (
 
 #: Per-run series stored per update period t = 1, 2, …
 SERIES = ("mean_age", "n_targets", "n_missed")
+
+#: Most simulations (point × policy × run) a grid runs without ``yes=True`` (``--yes``).
+MAX_SIMULATIONS = 100_000
+#: Most grid points a sweep file may declare (each is validated before any work).
+MAX_POINTS = 100_000
+#: Most runs per (point, policy).
+MAX_RUNS = 10_000_000
 
 
 def run_seed(root: int, run: int) -> int:
@@ -131,12 +139,32 @@ class Grid:
         """The validated Scenario of point ``i``."""
         return self.base.replace(**self.points[i])
 
-    def validate(self) -> None:
-        """Raise ConfigError on a bad point, policy or run count, or a label two share."""
-        if self.runs < 1:
-            raise ConfigError(f"field 'runs': must be at least 1, got {self.runs}")
+    @property
+    def n_simulations(self) -> int:
+        """Simulations of the grid: (point, policy) combinations × runs."""
+        return len(self.combos()) * self.runs
+
+    def validate(self, *, yes: bool = False) -> None:
+        """Raise ConfigError on a bad point, policy, seed or run count, a label two share, or
+        a grid too large.
+
+        A grid of more than MAX_SIMULATIONS simulations is refused with its size unless
+        ``yes`` (``--yes``).
+        """
+        if isinstance(self.runs, bool) or not isinstance(self.runs, int):
+            raise ConfigError(f"field 'runs': must be an integer, got {self.runs!r}")
+        if not 1 <= self.runs <= MAX_RUNS:
+            raise ConfigError(f"field 'runs': must be from 1 to {MAX_RUNS}, got {self.runs}")
+        check_seed(self.seed, "field 'seed'")
         if not self.points:
             raise ConfigError("field 'grid': no grid points")
+        if len(self.points) > MAX_POINTS:
+            raise ConfigError(f"field 'grid': {len(self.points)} points, more than {MAX_POINTS}")
+        if self.n_simulations > MAX_SIMULATIONS and not yes:
+            raise ConfigError(
+                f"the grid has {self.n_simulations} simulations (points × policies × runs), "
+                f"more than {MAX_SIMULATIONS}; pass --yes to run it anyway"
+            )
         for i in range(len(self.points)):
             self.scenario(i)
         pairs = self.pairs if self.pairs is not None else [(0, p) for p in self.policies]
@@ -179,6 +207,7 @@ class Grid:
             "policies": self.digests(),
             "seed": self.seed,
             "version": __version__,
+            "numpy": np.__version__,
         }
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
             :16
@@ -275,6 +304,7 @@ def load_sweep(path: str | Path) -> Grid:
     for name, table in (("scenario", scenario), ("grid", grid)):
         if not isinstance(table, dict):
             raise bad(f"field {name!r}: must be a table")
+    size = 1
     for key, values in grid.items():
         if key not in Scenario.model_fields:
             raise bad(f"field 'grid.{key}': unknown Scenario field")
@@ -282,22 +312,43 @@ def load_sweep(path: str | Path) -> Grid:
             raise bad(f"field 'grid.{key}': also fixed in [scenario]")
         if not isinstance(values, list) or not values:
             raise bad(f"field 'grid.{key}': must be a non-empty list of values")
+        kinds = {_kind(v, key) for v in values}
+        if len(kinds) > 1:
+            raise bad(
+                f"field 'grid.{key}': mixed types in one list ({' and '.join(sorted(kinds))})"
+            )
+        size *= len(values)
+    if size > MAX_POINTS:  # before the product is built
+        raise bad(f"field 'grid': {size} points, more than {MAX_POINTS}")
     try:
         base = Scenario(**scenario)
     except ConfigError as exc:
         raise bad(str(exc).replace("field '", "field 'scenario.", 1)) from None
     keys = list(grid)
-    points: list[dict[str, Any]] = [
-        dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid.values())
-    ]
-    for point in points:
+    points: list[dict[str, Any]] = []
+    for combo in itertools.product(*grid.values()):
+        point = dict(zip(keys, combo, strict=True))
         try:
-            base.replace(**point)
+            sc = base.replace(**point)
         except ConfigError as exc:
             raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
+        points.append({k: getattr(sc, k) for k in keys})  # 2 of a float field is 2.0
     for spec in policies:
         try:
             resolve(spec)
         except ConfigError as exc:
             raise bad(f"field 'policies': {exc}") from None
+    if runs > MAX_RUNS:
+        raise bad(f"field 'runs': must be from 1 to {MAX_RUNS}, got {runs}")
+    if seed > MAX_SEED:
+        raise bad(f"field 'seed': must be an integer from 0 to 2**64 - 1, got {seed}")
     return Grid(base=base, points=points or [{}], policies=list(policies), runs=runs, seed=seed)
+
+
+def _kind(value: Any, key: str) -> str:
+    """The type of a grid value, for the mixed-types check (an int is a float of a float
+    field)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        annotation = Scenario.model_fields[key].annotation
+        return "float" if annotation is float else "int"
+    return type(value).__name__

@@ -13,12 +13,16 @@ or the order in which blocks finish: a task's table depends on the task only, an
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
+import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
-from contextlib import ExitStack
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,6 +40,8 @@ from crnsim.experiments.grid import (
     make_tasks,
 )
 from crnsim.experiments.store import Store
+from crnsim.io import ResultsFolder, check_output, results_folder
+from crnsim.limits import cap_workers, check_memory, estimate_bytes, usable_cores
 from crnsim.policies import label
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate_group
@@ -134,7 +140,7 @@ class Progress:
     """A rich progress bar (or nothing, when ``enabled`` is false)."""
 
     total: int
-    description: str = "runs"
+    description: str = "simulations (point × policy × run)"
     enabled: bool = True
     _bar: Any = field(default=None, init=False, repr=False)
     _task: Any = field(default=None, init=False, repr=False)
@@ -172,10 +178,103 @@ class Progress:
 
 def default_workers() -> int:
     """All cores this process may use."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    return usable_cores()
+
+
+#: Largest ``block_seconds`` (an hour of work per block).
+MAX_BLOCK_SECONDS = 3600.0
+#: Largest ``block_tasks``.
+MAX_BLOCK_TASKS = 1_000_000
+#: Fresh local pools started after workers died, before a sweep gives up.
+POOL_RETRIES = 3
+
+
+def note(message: str) -> None:
+    """A one-line note on stderr (a capped option, a retry)."""
+    print(f"crnsim: note: {message}", file=sys.stderr, flush=True)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of a local pool worker: die with the parent, leave Ctrl-C to it.
+
+    On Linux, prctl(PR_SET_PDEATHSIG, SIGKILL) makes the kernel kill the worker when its
+    parent dies, even by SIGKILL; SIGINT is ignored, so that a Ctrl-C in the terminal reaches
+    the parent only, which then stops the pool.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):  # pragma: no cover - no prctl
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def local_pool(n_workers: int) -> ProcessPoolExecutor:
+    """A local process pool whose workers die with this process."""
+    return ProcessPoolExecutor(
+        max_workers=n_workers, initializer=_worker_init, initargs=(os.getpid(),)
+    )
+
+
+def close_pool(pool: ProcessPoolExecutor, *, kill: bool) -> None:
+    """Shut ``pool`` down; with ``kill``, stop its workers now (an error or an interrupt)."""
+    if kill:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.kill()
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+def check_options(
+    *, block_seconds: float, block_tasks: int | None, workers: int | None = None
+) -> None:
+    """Raise ConfigError on a block size or worker count that cannot run."""
+    if (
+        isinstance(block_seconds, bool)
+        or not isinstance(block_seconds, int | float)
+        or not 0 < block_seconds <= MAX_BLOCK_SECONDS
+    ):
+        raise ConfigError(
+            f"--block-seconds must be a number in (0, {MAX_BLOCK_SECONDS:.0f}], got {block_seconds}"
+        )
+    if block_tasks is not None and (
+        isinstance(block_tasks, bool)
+        or not isinstance(block_tasks, int)
+        or not 1 <= block_tasks <= MAX_BLOCK_TASKS
+    ):
+        raise ConfigError(
+            f"block_tasks must be an integer from 1 to {MAX_BLOCK_TASKS}, got {block_tasks!r}"
+        )
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ConfigError(f"--workers must be an integer of at least 1, got {workers!r}")
+
+
+#: Bytes one simulation's row of a grid table takes in memory: its ECDF and its per-period
+#: series are lists of Python floats (about 32 bytes each), plus the row itself.
+def row_bytes(sc: Scenario) -> float:
+    return 32.0 * (len(THRESHOLDS) + len(SERIES) * sc.update_prob * sc.n_cpi) + 2000.0
+
+
+def check_grid_memory(grid: Grid, n_workers: int) -> None:
+    """Refuse a grid whose runs (one per worker at a time) and rows exceed the memory."""
+    worst, rows = grid.scenario(0), 0.0
+    for i, _ in grid.combos():
+        sc = grid.scenario(i)
+        rows += row_bytes(sc) * grid.runs
+        if estimate_bytes(sc) > estimate_bytes(worst):
+            worst = sc
+    from crnsim.limits import GIB, available_memory
+
+    if rows > available_memory():
+        raise ConfigError(
+            f"the grid's {grid.n_simulations} result rows need about {rows / GIB:.3g} GiB of "
+            "memory, more than this machine has available; see docs/reliability.md"
+        )
+    check_memory(worst, copies=n_workers, what="a grid point")
 
 
 BACKENDS = ("local", "dask")
@@ -213,7 +312,7 @@ def resolve_backend(
 def run_grid(
     grid: Grid,
     *,
-    out: Path | None = None,
+    out: Path | ResultsFolder | None = None,
     workers: int | None = None,
     resume: bool = False,
     backend: str | None = None,
@@ -223,6 +322,8 @@ def run_grid(
     block_tasks: int | None = None,
     progress: bool = True,
     on_result: Callable[[Task, pd.DataFrame], None] | None = None,
+    force: bool = False,
+    yes: bool = False,
 ) -> pd.DataFrame:
     """Run every task of ``grid`` and return one tidy row per (point, policy, run).
 
@@ -231,11 +332,13 @@ def run_grid(
     grid
         The experiment.
     out
-        Directory of the task store (needed for ``resume``); without it nothing is stored.
+        Results folder of the task store (needed for ``resume``), a path or a locked
+        :class:`~crnsim.io.ResultsFolder`; without it nothing is stored. It is locked while
+        the grid runs; a folder holding results needs ``resume`` or ``force``.
     workers
         Worker processes of the local pool, or of the Dask ``LocalCluster`` that
         ``backend="dask"`` starts without a ``scheduler``; default all cores. With the local
-        backend, 1 runs in this process.
+        backend, 1 runs in this process. More than the usable cores is capped, with a note.
     resume
         Skip tasks already stored in ``out`` by the same grid.
     backend
@@ -252,9 +355,13 @@ def run_grid(
     block_tasks
         Tasks per block, instead of sizing blocks from ``block_seconds``.
     progress
-        Show a progress bar (it advances per task).
+        Show a progress bar; it counts simulations (point × policy × run).
     on_result
         Called in this process with each finished task and its table, once per task.
+    force
+        Start over in an ``out`` that holds results (only crnsim's files are deleted).
+    yes
+        Run a grid of more than MAX_SIMULATIONS simulations.
 
     Returns
     -------
@@ -264,16 +371,19 @@ def run_grid(
         ``n_periods`` and the per-run curves ``ecdf`` (at THRESHOLDS) and ``*_t``. The same
         for every backend, number of workers and block size.
     """
-    grid.validate()
+    grid.validate(yes=yes)
+    check_options(block_seconds=block_seconds, block_tasks=block_tasks, workers=workers)
     backend = resolve_backend(backend, scheduler, workers=workers, executor=executor)
     if resume and out is None:
         raise ConfigError("--resume needs an output directory")
-    if not block_seconds > 0:
-        raise ConfigError(f"--block-seconds must be positive, got {block_seconds}")
-    if block_tasks is not None and block_tasks < 1:
-        raise ConfigError(f"block_tasks must be at least 1, got {block_tasks}")
+    if out is not None and not isinstance(out, ResultsFolder):
+        check_output(out, force=force, resume=resume)
+    if executor is not None:  # the caller's executor: its size is the caller's
+        n_workers = workers or default_workers()
+    else:
+        n_workers = 1 if scheduler is not None else cap_workers(workers, note=note)
+    check_grid_memory(grid, n_workers)
     tasks = make_tasks(grid)
-    n_workers = workers or default_workers()
     if (
         backend == "dask"
         or isinstance(executor, ProcessPoolExecutor)
@@ -285,17 +395,25 @@ def run_grid(
         if backend == "dask":  # connect first: a bad address must not touch the store
             from crnsim.experiments.dask import dask_executor
 
-            pool, n_workers = stack.enter_context(dask_executor(scheduler, workers))
-        store = Store(out, grid.fingerprint(), resume) if out is not None else None
+            pool, n_workers = stack.enter_context(
+                dask_executor(scheduler, None if scheduler else n_workers)
+            )
+        folder = out
+        if out is not None and not isinstance(out, ResultsFolder):
+            folder = stack.enter_context(results_folder(out, force=force, resume=resume))
+        store = None
+        if isinstance(folder, ResultsFolder):
+            store = Store(folder.path, grid.fingerprint(), resume)
         results: dict[str, pd.DataFrame] = {}
         todo = []
         for task in tasks:
-            if store is not None and store.done(task):
-                results[task.name] = store.load(task)
+            stored = store.load(task) if store is not None and store.done(task) else None
+            if stored is not None:
+                results[task.name] = stored
             else:
                 todo.append(task)
-        bar = stack.enter_context(Progress(len(tasks), enabled=progress))
-        bar.advance(len(tasks) - len(todo))
+        bar = stack.enter_context(Progress(sum(len(t.members) for t in tasks), enabled=progress))
+        bar.advance(sum(len(t.members) for t in tasks if t.name in results))
 
         def finished(task: Task, table: pd.DataFrame) -> None:
             if task.name in results:  # a block that ran twice: the first copy counts
@@ -305,14 +423,12 @@ def run_grid(
                 store.save(task, table)
             if on_result is not None:
                 on_result(task, table)
-            bar.advance()
+            bar.advance(len(task.members))
 
         if pool is None and (n_workers == 1 or len(todo) <= 1):
             for task in todo:
                 finished(task, run_task(task))
-        elif todo:
-            if pool is None:
-                pool = stack.enter_context(ProcessPoolExecutor(max_workers=n_workers))
+        elif todo and pool is not None:
             run_blocks(
                 pool,
                 todo,
@@ -321,7 +437,84 @@ def run_grid(
                 block_seconds=block_seconds,
                 block_tasks=block_tasks,
             )
+        elif todo:
+            run_local(todo, finished, results, n_workers, block_seconds, block_tasks)
     return assemble(grid, tasks, results)
+
+
+@contextmanager
+def grid_folder(
+    grid: Grid,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    yes: bool = False,
+    workers: int | None = None,
+    backend: str | None = None,
+    scheduler: str | None = None,
+    block_seconds: float = BLOCK_SECONDS,
+) -> Iterator[ResultsFolder]:
+    """The locked results folder of a grid, after every check that needs no work.
+
+    The grid, the options and the memory estimate are checked before ``out`` is touched;
+    pass the folder to :func:`run_grid` and write the final files into ``folder.stage()``:
+    they replace the old ones when the block ends without an error.
+    """
+    grid.validate(yes=yes)
+    check_options(block_seconds=block_seconds, block_tasks=None, workers=workers)
+    resolve_backend(backend, scheduler, workers=workers)
+    if scheduler is None:
+        check_grid_memory(grid, cap_workers(workers))
+    with results_folder(out, force=force, resume=resume) as folder:
+        yield folder
+
+
+def run_local(
+    todo: Sequence[Task],
+    finished: Callable[[Task, pd.DataFrame], None],
+    results: dict[str, pd.DataFrame],
+    n_workers: int,
+    block_seconds: float,
+    block_tasks: int | None,
+) -> None:
+    """Run ``todo`` on a local pool; if a worker dies, run what is left on a fresh pool.
+
+    A dead worker breaks a ProcessPoolExecutor (every pending block fails with
+    BrokenProcessPool); the tasks not finished are sent again to a new pool, at most
+    POOL_RETRIES times. ``finished`` takes each task once, so nothing is lost or doubled.
+    """
+    for attempt in range(POOL_RETRIES + 1):
+        left = [t for t in todo if t.name not in results]
+        if not left:
+            return
+        if attempt:
+            note(
+                f"a worker process died; running the {len(left)} unfinished tasks on a fresh "
+                f"pool (retry {attempt} of {POOL_RETRIES})"
+            )
+        pool = local_pool(n_workers)
+        broken = True
+        try:
+            run_blocks(
+                pool,
+                left,
+                finished,
+                n_workers=n_workers,
+                block_seconds=block_seconds,
+                block_tasks=block_tasks,
+            )
+            broken = False
+        except BrokenProcessPool:
+            continue
+        finally:
+            close_pool(pool, kill=broken)
+    left = [t for t in todo if t.name not in results]
+    if left:
+        raise ConfigError(
+            f"worker processes died {POOL_RETRIES + 1} times (out of memory?); the finished "
+            "runs are kept: run the same command with --resume to continue"
+        )
 
 
 def run_blocks(

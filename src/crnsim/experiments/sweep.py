@@ -8,7 +8,7 @@ from typing import Any
 import pandas as pd
 
 from crnsim.experiments.grid import METRICS, Grid
-from crnsim.experiments.runner import BLOCK_SECONDS, run_grid
+from crnsim.experiments.runner import BLOCK_SECONDS, grid_folder, run_grid
 from crnsim.figures import age_figure, ecdf_figure, save_figure
 from crnsim.io import write_parquet
 from crnsim.reproduce import ecdf_table, series_table
@@ -29,34 +29,40 @@ def run_sweep(
     scheduler: str | None = None,
     block_seconds: float = BLOCK_SECONDS,
     progress: bool = True,
+    force: bool = False,
+    yes: bool = False,
 ) -> dict[str, Any]:
     """Run ``grid``; write ``runs.parquet``, ``ecdf.{png,pdf,parquet}`` and ``age.*``.
 
-    ``workers``, ``resume``, ``backend``, ``scheduler`` and ``block_seconds`` are those of
-    :func:`crnsim.experiments.run_grid`.
+    ``workers``, ``resume``, ``backend``, ``scheduler``, ``block_seconds``, ``force`` and
+    ``yes`` are those of :func:`crnsim.experiments.run_grid`. ``out`` is locked while the
+    sweep runs; the new files replace the old ones in one step, at the end.
     """
-    table = run_grid(
-        grid,
-        out=out,
-        workers=workers,
-        resume=resume,
-        backend=backend,
-        scheduler=scheduler,
-        block_seconds=block_seconds,
-        progress=progress,
-    )
-    fields = sorted({k for p in grid.points for k in p})
-    table["combo"] = [combo_label(r, fields) for _, r in table.iterrows()]
-    out = Path(out)
-    write_parquet(table[[*fields, "policy", "run", "seed", *METRICS]], out / "runs.parquet")
-    ecdf = ecdf_table(table, "combo")
-    ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
-    write_parquet(ecdf, out / "ecdf.parquet")
-    write_parquet(ages, out / "age.parquet")
-    save_figure(ecdf_figure(ecdf, "combo", title=f"{grid.runs} runs per line"), out, "ecdf")
-    save_figure(age_figure(ages, "combo", title="Mean age of active tracks"), out, "age")
+    opts: dict[str, Any] = dict(workers=workers, backend=backend, scheduler=scheduler)
+    with grid_folder(
+        grid, out, resume=resume, force=force, yes=yes, block_seconds=block_seconds, **opts
+    ) as folder:
+        table = run_grid(
+            grid,
+            out=folder,
+            resume=resume,
+            block_seconds=block_seconds,
+            progress=progress,
+            yes=yes,
+            **opts,
+        )
+        fields = sorted({k for p in grid.points for k in p})
+        table["combo"] = [combo_label(r, fields) for _, r in table.iterrows()]
+        stage = folder.stage()
+        write_parquet(table[[*fields, "policy", "run", "seed", *METRICS]], stage / "runs.parquet")
+        ecdf = ecdf_table(table, "combo")
+        ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
+        write_parquet(ecdf, stage / "ecdf.parquet")
+        write_parquet(ages, stage / "age.parquet")
+        save_figure(ecdf_figure(ecdf, "combo", title=f"{grid.runs} runs per line"), stage, "ecdf")
+        save_figure(age_figure(ages, "combo", title="Mean age of active tracks"), stage, "age")
     summary = {
         label: {k: float(g[k].mean()) for k in METRICS}
         for label, g in table.groupby("combo", sort=False)
     }
-    return {"out": out, "summary": summary, "table": table}
+    return {"out": folder.path, "summary": summary, "table": table}
