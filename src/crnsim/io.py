@@ -192,6 +192,11 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
             if why:
                 raise ConfigError(f"{name}: cannot write in {folder}: {why}")
         entries = set(os.listdir(real)) - {LOCK}
+        if real not in map(Path, _HELD) and _in_use(real):
+            raise ConfigError(
+                f"{name}: in use by another crnsim command; wait for it to finish or "
+                "choose another --out"
+            )
     except OSError as exc:
         raise ConfigError(f"{name}: {os_reason(exc)}") from None
     if not entries:
@@ -203,6 +208,8 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
             "empty or new folder"
         )
     foreign = entries - set(manifest["files"]) - {MANIFEST, STORE}
+    if entries == {MANIFEST} and not manifest["files"]:
+        return p  # a folder crnsim made that holds nothing yet
     if foreign:
         raise ConfigError(
             f"{name}: holds {sorted(foreign)[0]!r}, which crnsim did not write; move it away "
@@ -312,10 +319,26 @@ class ResultsFolder:
         """
         try:
             yield self.stage()
+        except OSError as exc:
+            self.abort()
+            raise write_error(self.path, exc) from None
         except BaseException:
             self.abort()
             raise
         self.commit()
+
+
+#: Errors of writing that are the machine's state, not a bug: a full disk, a quota, ...
+WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO, errno.EFBIG}
+)
+
+
+def write_error(out: Path, exc: OSError) -> BaseException:
+    """A one-line ConfigError for a write that the machine refused; other OSErrors as is."""
+    if exc.errno in WRITE_ERRNOS:
+        return ConfigError(f"--out {out}: cannot write the results: {os_reason(exc)}")
+    return exc
 
 
 def _remove_written(path: Path) -> None:
@@ -364,6 +387,9 @@ def results_folder(
         folder = ResultsFolder(path, manifest)
         try:
             yield folder
+        except OSError as exc:
+            folder.abort()
+            raise write_error(path, exc) from None
         except BaseException:
             folder.abort()
             raise
@@ -378,6 +404,21 @@ def results_folder(
                 with suppress(OSError):
                     os.rmdir(path)
         os.close(fd)
+
+
+def _in_use(path: Path) -> bool:
+    """Whether another process holds the lock of ``path``."""
+    try:
+        fd = os.open(path / LOCK, os.O_RDONLY | os.O_CLOEXEC)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # closing releases a lock taken here
+    return False
 
 
 def _holds_nothing(path: Path) -> bool:
