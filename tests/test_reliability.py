@@ -18,13 +18,14 @@ import crnsim
 from crnsim import ConfigError, Scenario
 from crnsim.cli import app
 from crnsim.experiments import Grid, load_sweep, run_grid
-from crnsim.experiments.sweep import run_sweep
 from crnsim.io import results_folder
 from crnsim.limits import estimate_bytes
 
 runner = CliRunner()
 
-SWEEP = 'runs = 2\nseed = 1\npolicies = ["aoi"]\n[scenario]\nn_cpi = 120\n[grid]\ncapacity = [2, 5]\n'
+SWEEP = (
+    'runs = 2\nseed = 1\npolicies = ["aoi"]\n[scenario]\nn_cpi = 120\n[grid]\ncapacity = [2, 5]\n'
+)
 
 
 def cli(*args):
@@ -148,7 +149,7 @@ def _toml(tmp_path, text, name="c.toml"):
 def test_mixed_types_in_a_grid_list_name_the_key(tmp_path):
     for values in ("[2, true]", '[2, "3"]', "[2, 3.0]"):
         sweep = _toml(tmp_path, f"runs = 1\n[grid]\ncapacity = {values}\n", "s.toml")
-        with pytest.raises(ConfigError, match="grid.capacity"):
+        with pytest.raises(ConfigError, match=r"grid\.capacity"):
             load_sweep(sweep)
     sweep = _toml(tmp_path, "runs = 1\n[grid]\nregion_size = [1000, 1500.5]\n", "s.toml")
     assert [p["region_size"] for p in load_sweep(sweep).points] == [1000.0, 1500.5]
@@ -378,10 +379,10 @@ def test_a_missing_or_corrupt_grid_json_is_an_error_not_a_restart(tmp_path):
     run_grid(small_grid(), out=tmp_path, workers=1, progress=False)
     meta = tmp_path / ".store" / "grid.json"
     meta.write_text("{not json")
-    with pytest.raises(ConfigError, match="grid.json: damaged"):
+    with pytest.raises(ConfigError, match=r"grid\.json: damaged"):
         run_grid(small_grid(), out=tmp_path, workers=1, progress=False, resume=True)
     meta.unlink()
-    with pytest.raises(ConfigError, match="grid.json: missing"):
+    with pytest.raises(ConfigError, match=r"grid\.json: missing"):
         run_grid(small_grid(), out=tmp_path, workers=1, progress=False, resume=True)
     assert len(list((tmp_path / ".store").glob("g*.parquet"))) == 2  # nothing discarded
 
@@ -411,6 +412,9 @@ def test_the_progress_bar_counts_simulations(tmp_path, monkeypatch):
 
 
 def test_results_folder_is_reentrant_only_once(tmp_path):
-    with results_folder(tmp_path / "o"), pytest.raises(ConfigError, match="in use"):
-        with results_folder(tmp_path / "o"):
-            pass
+    with (
+        results_folder(tmp_path / "o"),
+        pytest.raises(ConfigError, match="in use"),
+        results_folder(tmp_path / "o"),
+    ):
+        pass

@@ -199,9 +199,11 @@ def _worker_init(parent: int) -> None:
 
     On Linux, prctl(PR_SET_PDEATHSIG, SIGKILL) makes the kernel kill the worker when its
     parent dies, even by SIGKILL; SIGINT is ignored, so that a Ctrl-C in the terminal reaches
-    the parent only, which then stops the pool.
+    the parent only, which then stops the pool; SIGTERM ends the worker.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # not the command line's handlers
+        signal.signal(sig, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
         import ctypes
 
