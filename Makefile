@@ -20,7 +20,7 @@ reproduce: $(STAMP)
 	$(BIN)/crnsim reproduce $(ARGS)
 
 quick: $(STAMP)
-	$(BIN)/crnsim reproduce --quick --out results/quick
+	$(BIN)/crnsim reproduce --quick --out results/quick --force
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

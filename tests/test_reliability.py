@@ -307,13 +307,17 @@ def test_a_failed_first_run_leaves_nothing(tmp_path, monkeypatch):
 
 
 def test_files_follow_the_umask(tmp_path):
-    old = os.umask(0o022)
+    sweep = _toml(tmp_path, SWEEP, "s.toml")
+    old = os.umask(0o027)
     try:
         assert cli("run", "--n-cpi", "60", "--out", tmp_path / "o").exit_code == 0
+        assert cli("sweep", sweep, "--out", tmp_path / "s", "--workers", "1").exit_code == 0
     finally:
         os.umask(old)
-    assert stat.S_IMODE((tmp_path / "o").stat().st_mode) == 0o755
-    assert stat.S_IMODE((tmp_path / "o" / "periods.parquet").stat().st_mode) == 0o644
+    for folder in ("o", "s"):
+        assert stat.S_IMODE((tmp_path / folder).stat().st_mode) == 0o750
+    for name in ("o/periods.parquet", "o/scenario.json", "s/runs.parquet", "s/ecdf.png"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o640, name
 
 
 # --- item 4: the store -----------------------------------------------------------------------

@@ -27,7 +27,6 @@ they take any grouping column, so a parameter sweep can reuse them.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Hashable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -446,14 +445,9 @@ def fig6_targets(df: pd.DataFrame, n_nodes: int | None = None) -> Figure:
 
 
 def _atomic_savefig(fig: Figure, path: Path, fmt: str, dpi: int) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from crnsim.io import write_atomic  # one atomic write, with the umask's file mode
+
+    write_atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
 
 
 def save_figure(fig: Figure, out_dir: str | os.PathLike[str], stem: str) -> tuple[Path, Path]:

@@ -384,7 +384,7 @@ def results_folder(
         if manifest is None:
             doc = {"written_by": "crnsim", "version": _version(), "files": []}
             write_json(doc, path / MANIFEST)
-        folder = ResultsFolder(path, manifest)
+        folder = ResultsFolder(Path(real), manifest)  # a symlink to a folder: its target
         try:
             yield folder
         except OSError as exc:
