@@ -297,6 +297,15 @@ def test_a_full_disk_is_one_line_and_leaves_the_old_results(tmp_path, monkeypatc
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 
+def test_a_staging_folder_left_by_a_killed_command_is_removed(tmp_path):
+    out = tmp_path / "o"
+    assert cli("run", "--n-cpi", "60", "--out", out).exit_code == 0
+    (tmp_path / ".o.x1y2.stage").mkdir()  # as a SIGKILL between staging and the swap leaves
+    (tmp_path / ".o.x1y2.stage" / "periods.parquet").write_bytes(b"half")
+    assert cli("run", "--n-cpi", "60", "--out", out, "--force").exit_code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+
+
 def test_a_failed_first_run_leaves_nothing(tmp_path, monkeypatch):
     def full(df, path):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
@@ -422,3 +431,51 @@ def test_results_folder_is_reentrant_only_once(tmp_path):
         results_folder(tmp_path / "o"),
     ):
         pass
+
+
+# --- item 9: the reliability page ------------------------------------------------------------
+
+DOC = __import__("pathlib").Path(__file__).parents[1] / "docs" / "reliability.md"
+
+
+def _num(x):
+    if x == 0 or 1e-3 <= abs(x) < 1e5:
+        return f"{x:g}"
+    m, e = f"{x:e}".split("e")
+    return f"{m.rstrip('0').rstrip('.')}e{int(e)}"
+
+
+def test_the_reliability_page_gives_every_fields_declared_range():
+    from typing import get_args
+
+    text = DOC.read_text()
+    for name, info in Scenario.model_fields.items():
+        lo = hi = None
+        lb = rb = ""
+        for m in info.metadata:
+            if getattr(m, "ge", None) is not None:
+                lo, lb = m.ge, "["
+            if getattr(m, "gt", None) is not None:
+                lo, lb = m.gt, "("
+            if getattr(m, "le", None) is not None:
+                hi, rb = m.le, "]"
+        ann = info.annotation
+        if ann in (int, float):
+            row = f"| `{name}` | {ann.__name__} | {lb}{_num(lo)}, {_num(hi)}{rb} |"
+        elif ann is bool:
+            row = f"| `{name}` | bool | true or false |"
+        else:
+            row = f"| `{name}` | string | " + " or ".join(f"`{a}`" for a in get_args(ann))
+        assert row in text, row
+
+
+def test_every_test_the_reliability_page_names_exists():
+    import re
+
+    text = DOC.read_text()
+    tests = DOC.parents[1] / "tests"
+    source = "".join(p.read_text() for p in tests.glob("test_*.py"))
+    named = set(re.findall(r"`(?:tests/\w+\.py::)?(test_\w+)`", text))
+    assert len(named) > 25
+    for name in named:
+        assert f"def {name}(" in source, name

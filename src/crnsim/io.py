@@ -378,6 +378,8 @@ def results_folder(
     _HELD[real] = fd
     ok = fresh = False
     try:
+        for stale in Path(real).parent.glob(f".{Path(real).name}.*.stage"):
+            shutil.rmtree(stale, ignore_errors=True)  # left by a killed command on this folder
         manifest = read_manifest(path)
         fresh = manifest is None
         check_output(path, force=force, resume=resume)  # again, now that it is ours
