@@ -128,16 +128,19 @@ def test_the_memory_estimate_is_an_upper_bound_of_the_measured_peak():
 
 
 def test_an_infeasible_scenario_is_refused_up_front_with_an_estimate(monkeypatch, tmp_path):
-    # 200 nodes x 1,000 targets (the 5.4 GB case): several GiB by the estimate.
+    # 200 nodes x 1,000 targets (the 5.4 GB case): traced, tens of GiB.
     big = Scenario(n_nodes=200, birth_rate=5.0)
-    assert estimate_bytes(big) > 5 * 2**30
+    assert estimate_bytes(big) < 2**30 < 20 * 2**30 < estimate_bytes(big, trace=True)
     monkeypatch.setattr("crnsim.limits.available_memory", lambda: 4 * 2**30)
-    with pytest.raises(ConfigError, match=r"needs about .* GiB .*docs/reliability.md"):
-        crnsim.simulate(big, seed=0)
+    with pytest.raises(ConfigError, match=r"needs about .* GiB .*docs/reliability\.md"):
+        crnsim.simulate(big, seed=0, trace=True)
     out = tmp_path / "o"
-    refused(cli("run", "--nodes", "200", "--config", _toml(tmp_path, "birth_rate = 5.0\n"),
-                "--out", out), "needs about")  # fmt: skip
+    cfg = _toml(tmp_path, "birth_rate = 5.0\n")
+    refused(cli("run", "--nodes", "200", "--config", cfg, "--trace", "--out", out), "needs about")
     assert not out.exists()
+    monkeypatch.setattr("crnsim.limits.available_memory", lambda: 2**20)
+    with pytest.raises(ConfigError, match="needs about"):
+        run_grid(small_grid(), workers=1, progress=False)
 
 
 def _toml(tmp_path, text, name="c.toml"):

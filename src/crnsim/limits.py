@@ -2,11 +2,12 @@
 
 Every Scenario field has a static range (in :mod:`crnsim.scenario`) that keeps the arithmetic
 finite; what remains is the *size* of a run, which only the product of fields tells. A run's
-memory grows with the live target-CPIs × nodes × p_o (measurements and tracks), with the
-update periods × target ids (the compiled fusion center's buffers) and with CPIs × nodes
-(flags). :func:`estimate_bytes` adds these up with per-row costs measured on crnsim 0.1.0
-(rounded up), and :func:`check_memory` refuses a run that would need more memory than the
-machine has available, before any work starts (``docs/reliability.md``).
+memory grows with the live target-CPIs (ground truth), the target ids × nodes, the update
+periods × live targets (the fusion center's record), one block of the node stage, CPIs ×
+nodes (flags) and, traced, with every measurement row. :func:`estimate_bytes` adds these up
+with per-row costs measured with tracemalloc (rounded up), and :func:`check_memory` refuses
+a run that would need more memory than the machine has available, before any work starts
+(``docs/reliability.md``).
 """
 
 from __future__ import annotations
@@ -25,22 +26,22 @@ if TYPE_CHECKING:
 #: this bound keeps a seed one unsigned 64-bit word, as stored in the result tables).
 MAX_SEED = 2**64 - 1
 
-#: Bytes per (node, live target, CPI) measurement row, and per snapshot row when the row
-#: falls in an update period (measured peak ≈ 90–270 B; rounded up).
-BYTES_PER_MEASUREMENT = 110.0
-BYTES_PER_SNAPSHOT = 160.0
-#: Extra bytes per measurement row with ``trace=True`` (measured ≈ 250–380 B).
-BYTES_PER_TRACE_ROW = 400.0
-#: Bytes per live target-CPI of ground truth (position, velocity, ids, turns).
+#: Bytes per live target-CPI of ground truth (positions, velocities, turns, ids).
 BYTES_PER_TARGET_CPI = 100.0
-#: Bytes per (update period, target id) of the compiled fusion center's output buffers.
-BYTES_PER_PERIOD_ID = 48.0
+#: Bytes per (target id, node): visibility, variance and per-track state drawn at birth.
+BYTES_PER_ID_NODE = 64.0
+#: Bytes per (update period, live target) of the fusion center's record (errors, ages).
+BYTES_PER_PERIOD_TARGET = 320.0
+#: Bytes per measurement row of one block of the node stage (it runs block by block).
+BYTES_PER_BLOCK_ROW = 100.0
 #: Bytes per (CPI, node): interesting-CPI flags and the last-event index.
 BYTES_PER_CPI_NODE = 16.0
-#: Bytes per (target id, node): visibility and variance drawn at birth.
-BYTES_PER_ID_NODE = 24.0
-#: Fixed overhead of a run (tables, interpreter-side objects).
-BYTES_BASE = 16 * 2**20
+#: Extra bytes with ``trace=True``: per measurement row, per target-CPI, per (CPI, node).
+BYTES_PER_TRACE_ROW = 500.0
+BYTES_PER_TRACE_TARGET_CPI = 150.0
+BYTES_PER_TRACE_CPI_NODE = 30.0
+#: Fixed overhead of a run.
+BYTES_BASE = 4 * 2**20
 
 GIB = 2**30
 
@@ -83,18 +84,25 @@ def expected_sizes(sc: Scenario) -> dict[str, float]:
 
 def estimate_bytes(sc: Scenario, *, trace: bool = False) -> float:
     """About how many bytes one run of ``sc`` needs at its peak (an upper estimate)."""
+    from crnsim.nodes import BLOCK_ROWS
+
     n = expected_sizes(sc)
+    live = n["target_cpis"] / sc.n_cpi
+    per_cpi = sc.n_nodes * live * sc.observe_prob
+    block_rows = min(n["measurements"], max(BLOCK_ROWS, 8 * per_cpi))
     total = (
         BYTES_BASE
         + BYTES_PER_TARGET_CPI * n["target_cpis"]
-        + n["measurements"] * (BYTES_PER_MEASUREMENT + BYTES_PER_SNAPSHOT * sc.update_prob)
-        + BYTES_PER_PERIOD_ID * n["update_periods"] * n["target_ids"]
-        + BYTES_PER_CPI_NODE * sc.n_cpi * sc.n_nodes
         + BYTES_PER_ID_NODE * n["target_ids"] * sc.n_nodes
+        + BYTES_PER_PERIOD_TARGET * n["update_periods"] * live
+        + BYTES_PER_BLOCK_ROW * block_rows
+        + BYTES_PER_CPI_NODE * sc.n_cpi * sc.n_nodes
     )
     if trace:
-        total += BYTES_PER_TRACE_ROW * n["measurements"] + 2 * BYTES_PER_TARGET_CPI * (
-            n["target_cpis"] + sc.n_cpi * sc.n_nodes
+        total += (
+            BYTES_PER_TRACE_ROW * n["measurements"]
+            + BYTES_PER_TRACE_TARGET_CPI * n["target_cpis"]
+            + BYTES_PER_TRACE_CPI_NODE * sc.n_cpi * sc.n_nodes
         )
     return float(total)
 
@@ -137,11 +145,12 @@ def check_memory(
     need = estimate_bytes(sc, trace=trace)
     have = available_memory()
     if need * copies > have:
-        n = expected_sizes(sc)
+        live = expected_sizes(sc)["target_cpis"] / sc.n_cpi
+        shown = f"{live:,.0f}" if live >= 10 else f"{live:.2g}"
         per = f" × {copies} workers" if copies > 1 else ""
         raise ConfigError(
             f"{what} needs about {_gib(need * copies)} of memory{per} "
-            f"({sc.n_nodes} nodes × ~{n['target_cpis'] / sc.n_cpi:.3g} live targets × "
+            f"({sc.n_nodes} nodes × ~{shown} live targets × "
             f"{sc.n_cpi} CPIs{', traced' if trace else ''}), this machine has "
             f"{_gib(have)} available; see docs/reliability.md"
         )
