@@ -12,10 +12,11 @@ import pytest
 
 from crnsim.experiments import load_sweep, run_grid
 
-# Python fusion-center solvers: a task takes ~0.1-0.3 s, so a signal lands mid-sweep.
+# 30 nodes, 3000 CPIs, the Hungarian solver: a task takes ~0.3 s, so a signal lands
+# mid-sweep (about 3 s of work in all on an idle machine).
 SLOW = (
     'runs = 10\nseed = 3\npolicies = ["aoi:hungarian"]\n'
-    "[scenario]\nn_cpi = 1200\n[grid]\ncapacity = [2, 5]\n"
+    "[scenario]\nn_cpi = 3000\nn_nodes = 30\n[grid]\ncapacity = [2, 5]\n"
 )
 COLS = ["capacity", "policy", "run", "seed", "mean_error", "mean_age", "mean_peak_age"]
 
@@ -124,3 +125,25 @@ def test_sigterm_mid_reproduce_keeps_the_older_results_whole(tmp_path):
     assert after.keys() - {".lock"} == before.keys() - {".lock"}
     assert all(after[k] == before[k] for k in before if k != ".lock")  # not one file of seed 1
     assert not list(tmp_path.rglob("*.tmp")) and not list(tmp_path.glob(".*stage"))
+
+
+@pytest.mark.slow
+def test_two_sweeps_into_one_folder_never_mix(tmp_path):
+    proc, _, out, sweep = start(tmp_path, "--workers", "1")
+    other = tmp_path / "other.toml"
+    other.write_text(SLOW.replace("seed = 3", "seed = 4"))
+    assert wait_for(lambda: stored(out) >= 1)
+    second = [sys.executable, "-m", "crnsim", "sweep", str(other), "--out", str(out)]
+    during = 0
+    for extra in ([], ["--resume"]):  # (--force under the lock: test_reliability.py)
+        res = subprocess.run([*second, *extra], capture_output=True, text=True)
+        assert res.returncode == 2, res.stderr  # refused, whether or not the first one ended
+        if proc.poll() is None:  # the first sweep still runs: the lock refused it
+            assert "in use by another crnsim command" in res.stderr
+            during += 1
+    assert during  # at least one attempt came while the first sweep ran
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "runs.parquet")[COLS], expected(sweep))
+    res = subprocess.run([*second, "--resume"], capture_output=True, text=True)
+    assert res.returncode == 2 and "different grid, seed or version" in res.stderr
