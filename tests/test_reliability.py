@@ -482,3 +482,17 @@ def test_every_test_the_reliability_page_names_exists():
     assert len(named) > 25
     for name in named:
         assert f"def {name}(" in source, name
+
+
+def test_run_and_sweep_results_replace_each_other_only_with_force(tmp_path):
+    out = tmp_path / "o"
+    sweep = _toml(tmp_path, SWEEP, "s.toml")
+    assert cli("run", "--n-cpi", "60", "--out", out).exit_code == 0
+    refused(cli("sweep", sweep, "--out", out, "--resume"), "--resume cannot continue")
+    assert cli("sweep", sweep, "--out", out, "--force", "--workers", "1").exit_code == 0
+    assert (out / ".store").is_dir() and not (out / "periods.parquet").exists()
+    assert cli("run", "--n-cpi", "60", "--out", out, "--force").exit_code == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        [".crnsim.json", ".lock", "errors.parquet", "nodes.parquet", "peaks.parquet",
+         "periods.parquet", "scenario.json"]
+    )  # fmt: skip

@@ -192,7 +192,7 @@ def run(
     from crnsim.limits import check_memory, check_seed
     from crnsim.simulation import simulate
 
-    stack = ExitStack()
+    stack, folder = ExitStack(), None
     try:
         seed = check_seed(seed, "--seed")
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
@@ -203,7 +203,8 @@ def run(
 
         check_engine(engine)
         check_memory(sc, trace=trace)
-        folder = None if out is None else stack.enter_context(results_folder(out, force=force))
+        if out is not None:
+            folder = stack.enter_context(results_folder(out, force=force, keep_store=False))
     except ConfigError as exc:
         stack.close()
         fail(str(exc))

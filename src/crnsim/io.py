@@ -215,6 +215,11 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
             f"{name}: holds {sorted(foreign)[0]!r}, which crnsim did not write; move it away "
             "or choose another --out"
         )
+    if resume and not force and STORE not in entries:
+        raise ConfigError(
+            f"{name}: holds results that --resume cannot continue (no task store); --force "
+            "replaces them whole"
+        )
     if not (force or resume):
         more = "--resume continues them, " if STORE in entries else ""
         raise ConfigError(
@@ -247,8 +252,9 @@ def _exchange(a: Path, b: Path) -> None:
 class ResultsFolder:
     """A locked results folder; see :func:`results_folder`."""
 
-    def __init__(self, path: Path, manifest: dict[str, Any] | None) -> None:
+    def __init__(self, path: Path, manifest: dict[str, Any] | None, keep_store: bool) -> None:
         self.path = path
+        self.keep_store = keep_store
         self.old_files: list[str] = list(manifest["files"]) if manifest else []
         self._stage: Path | None = None
 
@@ -296,7 +302,7 @@ class ResultsFolder:
                 os.link(out / LOCK, stage / LOCK)  # the same inode: the lock stays held
             _exchange(stage, out)
             swapped = True  # ``stage`` now holds the old folder
-            if (stage / STORE).exists():
+            if self.keep_store and (stage / STORE).exists():
                 os.replace(stage / STORE, out / STORE)
             self.old_files = files
         except OSError as exc:
@@ -305,7 +311,7 @@ class ResultsFolder:
             if not swapped:
                 self.abort()
             else:  # delete what crnsim wrote there, and the folder if nothing else is left
-                for name in {*old, MANIFEST, LOCK}:
+                for name in {*old, MANIFEST, LOCK, STORE}:  # a store not kept is crnsim's
                     _remove_written(stage / name)
                 with suppress(OSError):
                     os.rmdir(stage)
@@ -357,9 +363,12 @@ def _version() -> str:
 
 @contextmanager
 def results_folder(
-    out: str | Path, *, force: bool = False, resume: bool = False
+    out: str | Path, *, force: bool = False, resume: bool = False, keep_store: bool = True
 ) -> Iterator[ResultsFolder]:
     """Check ``out`` (:func:`check_output`), lock it, and yield it as a ResultsFolder.
+
+    With ``keep_store`` (sweeps) the task store moves into the new results; without it
+    (``crnsim run``) a store of an earlier sweep goes with the old results.
 
     A second command on the same folder, while this one holds it, is a one-line
     ConfigError. A folder created here and left without results (the command failed) is
@@ -386,7 +395,9 @@ def results_folder(
         if manifest is None:
             doc = {"written_by": "crnsim", "version": _version(), "files": []}
             write_json(doc, path / MANIFEST)
-        folder = ResultsFolder(Path(real), manifest)  # a symlink to a folder: its target
+        folder = ResultsFolder(
+            Path(real), manifest, keep_store
+        )  # a symlink to a folder: its target
         try:
             yield folder
         except OSError as exc:
