@@ -83,7 +83,7 @@ class Scenario(BaseModel):
     )
     variance_scale: float = Field(
         1.0,
-        ge=1e-6,
+        ge=1e-12,
         le=1e12,
         description="b, scale of the inverse-gamma measurement variance σ_kj (m²).",
     )
@@ -148,10 +148,13 @@ class Scenario(BaseModel):
     # --- what is measured ---------------------------------------------------------------------
     gospa_cutoff: float = Field(
         50.0,
-        gt=0.0,
+        ge=1e-6,
+        le=1e6,
         description="c, GOSPA cut-off distance (m): the cost of a miss or a false track.",
     )
-    gospa_order: float = Field(2.0, ge=1.0, description="p, GOSPA order (p = 2: RMS-like).")
+    gospa_order: float = Field(
+        2.0, ge=1.0, le=20.0, description="p, GOSPA order (p = 2: RMS-like)."
+    )
 
     # --- time -----------------------------------------------------------------------------
     n_cpi: int = Field(2000, ge=1, le=10_000_000, description="Number of CPIs n simulated.")
