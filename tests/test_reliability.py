@@ -138,6 +138,8 @@ def test_an_infeasible_scenario_is_refused_up_front_with_an_estimate(monkeypatch
     cfg = _toml(tmp_path, "birth_rate = 5.0\n")
     refused(cli("run", "--nodes", "200", "--config", cfg, "--trace", "--out", out), "needs about")
     assert not out.exists()
+    with pytest.raises(ConfigError, match="10000000 CPIs"):  # 10^7 CPIs: ~37 GiB of truth
+        crnsim.simulate(Scenario(n_cpi=10**7), seed=0)
     monkeypatch.setattr("crnsim.limits.available_memory", lambda: 2**20)
     with pytest.raises(ConfigError, match="needs about"):
         run_grid(small_grid(), workers=1, progress=False)
