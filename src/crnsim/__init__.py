@@ -16,4 +16,15 @@ from crnsim.simulation import RunResult, simulate
 
 __version__ = "0.1.0"
 
+# With crnsim[rl], gymnasium.make("crnsim/NodeSelection-v0") works after `import crnsim`: only
+# an entry-point string is registered; an optional extra never breaks this import.
+try:
+    from crnsim.envs import register_env as _register_env
+
+    _register_env()
+except Exception as _exc:  # pragma: no cover - a broken gymnasium install
+    import warnings as _warnings
+
+    _warnings.warn(f"crnsim: Gymnasium environment not registered: {_exc}", stacklevel=2)
+
 __all__ = ["ConfigError", "RunResult", "Scenario", "__version__", "simulate"]
