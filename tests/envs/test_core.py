@@ -89,9 +89,11 @@ def test_an_observation_pads_cuts_and_shows_only_what_the_fc_knows():
     assert np.array_equal(obs["variances"][:, :8][vis], view.variances[vis])
     assert not obs["variances"][:, :8][~vis].any()
     assert obs["capacity"].tolist() == [3] and obs["t"].tolist() == [view.t]
+    assert np.array_equal(obs["track_variance"][:8], view.track_variance)
     back = view_from(obs, view.scenario)
     assert np.array_equal(back.ages, view.ages) and np.array_equal(back.available, view.available)
     assert np.array_equal(back.variances, view.variances, equal_nan=True)
+    assert np.array_equal(back.track_variance, view.track_variance)
     cut, dropped = observation(view, 5)
     assert dropped == 3 and np.array_equal(cut["visibility"], view.visibility[:, :5])
 

@@ -68,7 +68,7 @@ def test_check_env_passes(action, reward):
         check_env(NodeSelectionEnv(SHORT, reward=reward, action=action), skip_render_check=True)
 
 
-@pytest.mark.parametrize("policy", ["aoi", "ucb", "random"])
+@pytest.mark.parametrize("policy", ["aoi", "ucb", "random", "info-gain", "aoi-journal"])
 def test_driving_the_env_with_a_policy_reproduces_simulate(policy):
     sc = crnsim.Scenario(n_cpi=600)
     ref = crnsim.simulate(sc, policy, seed=8)
@@ -191,3 +191,12 @@ def test_vector_envs_step_the_same_episodes_as_single_envs(vector):
             n_truncated += tr
     venv.close()
     assert n_truncated >= 2
+
+
+def test_a_run_without_an_update_period_is_one_empty_truncating_step():
+    env = NodeSelectionEnv(crnsim.Scenario(n_cpi=2, update_prob=0.01))
+    obs, info = env.reset(seed=0)
+    assert env.view is None and env.observation_space.contains(obs) and info["t"] == 0
+    assert env.step(env.action_space.sample())[1:4] == (0.0, False, True)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(env.action_space.sample())

@@ -8,17 +8,18 @@ sweeps and ``crnsim compare`` (as an :class:`AgentPolicy`) on a core install; on
 The observation of an update period (:func:`observation`) is a dict of arrays, what the fusion
 center knows and nothing more, with J active tracks padded (or cut) to ``max_tracks`` columns:
 
-========== ================= ========= ==========================================
-key        shape             dtype     value; padding (columns J … max_tracks−1)
-========== ================= ========= ==========================================
-ages       (max_tracks,)     float64   Δ_j[t − 1] of each active track; 0
-visibility (M, max_tracks)   int8      1 VISIBLE, 0 UNKNOWN, −1 NOT_VISIBLE; 0
-variances  (M, max_tracks)   float64   reported variance where VISIBLE, else 0; 0
-track_mask (max_tracks,)     int8      1 for an active track; 0
-available  (M,)              int8      1 if node k's flag A_k is raised
-capacity   (1,)              int64     C, the number of nodes polled
-t          (1,)              int64     the update period number, 1, 2, …
-========== ================= ========= ==========================================
+============== =============== ======= ===========================================
+key            shape           dtype   value; padding (columns J … max_tracks−1)
+============== =============== ======= ===========================================
+ages           (max_tracks,)   float64 Δ_j[t − 1] of each active track; 0
+visibility     (M, max_tracks) int8    1 VISIBLE, 0 UNKNOWN, −1 NOT_VISIBLE; 0
+variances      (M, max_tracks) float64 reported variance where VISIBLE, else 0; 0
+track_mask     (max_tracks,)   int8    1 for an active track; 0
+track_variance (max_tracks,)   float64 s_j, variance of the FC's fused estimate; 0
+available      (M,)            int8    1 if node k's flag A_k is raised
+capacity       (1,)            int64   C, the number of nodes polled
+t              (1,)            int64   the update period number, 1, 2, …
+============== =============== ======= ===========================================
 
 Tracks are in the FC's order (ascending id, the longest-standing first). Beyond
 ``max_tracks`` active tracks, the newest ones are left out of the observation (the FC still
@@ -54,7 +55,16 @@ MAX_TRACKS = 64
 #: The id :func:`gymnasium.make` knows the environment by (after ``import crnsim``).
 ENV_ID = "crnsim/NodeSelection-v0"
 #: The observation's keys, in order.
-KEYS = ("ages", "visibility", "variances", "track_mask", "available", "capacity", "t")
+KEYS = (
+    "ages",
+    "visibility",
+    "variances",
+    "track_mask",
+    "track_variance",
+    "available",
+    "capacity",
+    "t",
+)
 
 
 def check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
@@ -86,33 +96,41 @@ def check_scenario(value: Any) -> Scenario:
 
 @njit
 def _padded(
-    ages: FloatArray, vis: npt.NDArray[np.int8], var: FloatArray, max_tracks: int
-) -> tuple[FloatArray, npt.NDArray[np.int8], FloatArray, npt.NDArray[np.int8]]:
-    """Fresh ages, visibility, variances and track mask, padded or cut to ``max_tracks``."""
+    ages: FloatArray,
+    vis: npt.NDArray[np.int8],
+    var: FloatArray,
+    s: FloatArray,
+    max_tracks: int,
+) -> tuple[FloatArray, npt.NDArray[np.int8], FloatArray, npt.NDArray[np.int8], FloatArray]:
+    """Fresh ages, visibility, variances, track mask and track variances, padded or cut to
+    ``max_tracks``."""
     m = vis.shape[0]
     j = min(ages.shape[0], max_tracks)
     ages_o = np.zeros(max_tracks)
     vis_o = np.zeros((m, max_tracks), dtype=np.int8)
     var_o = np.zeros((m, max_tracks))
     mask = np.zeros(max_tracks, dtype=np.int8)
+    s_o = np.zeros(max_tracks)
     for b in range(j):
         ages_o[b] = ages[b]
         mask[b] = 1
+        s_o[b] = s[b]
     for k in range(m):
         for b in range(j):
             v = vis[k, b]
             vis_o[k, b] = v
             if v == 1:  # VISIBLE
                 var_o[k, b] = var[k, b]
-    return ages_o, vis_o, var_o, mask
+    return ages_o, vis_o, var_o, mask, s_o
 
 
 def observation(view: View, max_tracks: int) -> tuple[Observation, int]:
     """The observation of ``view`` (see the module doc) and how many tracks it leaves out."""
-    ages, vis, var, mask = _padded(
+    ages, vis, var, mask, s = _padded(
         np.ascontiguousarray(view.ages, dtype=np.float64),
         np.ascontiguousarray(view.visibility, dtype=np.int8),
         np.ascontiguousarray(view.variances, dtype=np.float64),
+        np.ascontiguousarray(view.track_variance, dtype=np.float64),
         max_tracks,
     )
     obs = {
@@ -120,6 +138,7 @@ def observation(view: View, max_tracks: int) -> tuple[Observation, int]:
         "visibility": vis,
         "variances": var,
         "track_mask": mask,
+        "track_variance": s,
         "available": view.available.astype(np.int8),
         "capacity": np.array([view.capacity], dtype=np.int64),
         "t": np.array([view.t], dtype=np.int64),
@@ -146,6 +165,7 @@ def view_from(obs: Observation, scenario: Scenario) -> View:
         visibility=vis,
         variances=var,
         scenario=scenario,
+        track_variance=np.array(obs["track_variance"][:j], dtype=np.float64),
     )
 
 

@@ -87,6 +87,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
                 "visibility": spaces.Box(-1, 1, (m, t), np.int8),
                 "variances": spaces.Box(0.0, np.inf, (m, t), np.float64),
                 "track_mask": spaces.MultiBinary(t),
+                "track_variance": spaces.Box(0.0, np.inf, (t,), np.float64),
                 "available": spaces.MultiBinary(m),
                 "capacity": spaces.Box(0, m, (1,), np.int64),
                 "t": spaces.Box(1, max(sc.n_cpi, 1), (1,), np.int64),
