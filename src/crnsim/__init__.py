@@ -7,7 +7,7 @@ fusion center hears only C of them per update period, chosen by a selection poli
 >>> import crnsim
 >>> result = crnsim.simulate(crnsim.Scenario(capacity=5), policy="aoi", seed=1)
 >>> sorted(result.summary())
-['frac_under_5m', 'mean_age', 'mean_error', 'mean_missed', 'mean_peak_age']
+['frac_under_5m', 'load_sd', 'mean_age', 'mean_error', 'mean_gospa', 'mean_load', 'mean_missed', 'mean_peak_age']
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -20,5 +20,16 @@ except PackageNotFoundError:  # pragma: no cover - run from a source tree, not i
 from crnsim.errors import ConfigError
 from crnsim.scenario import Scenario
 from crnsim.simulation import RunResult, simulate
+
+# With crnsim[rl], gymnasium.make("crnsim/NodeSelection-v0") works after `import crnsim`: only
+# an entry-point string is registered; an optional extra never breaks this import.
+try:
+    from crnsim.envs import register_env as _register_env
+
+    _register_env()
+except Exception as _exc:  # pragma: no cover - a broken gymnasium install
+    import warnings as _warnings
+
+    _warnings.warn(f"crnsim: Gymnasium environment not registered: {_exc}", stacklevel=2)
 
 __all__ = ["ConfigError", "RunResult", "Scenario", "__version__", "simulate"]
