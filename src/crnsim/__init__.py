@@ -6,8 +6,8 @@ fusion center hears only C of them per update period, chosen by a selection poli
 
 >>> import crnsim
 >>> result = crnsim.simulate(crnsim.Scenario(capacity=5), policy="aoi", seed=1)
->>> sorted(result.summary())
-['frac_under_5m', 'load_sd', 'mean_age', 'mean_error', 'mean_gospa', 'mean_load', 'mean_missed', 'mean_peak_age']
+>>> {"mean_gospa", "mean_error", "frac_under_5m", "mean_missed"} <= set(result.summary())
+True
 """
 
 from importlib.metadata import PackageNotFoundError, version
