@@ -89,8 +89,9 @@ def raw_record(cpi: IntArray, rec: Any) -> RawRecord:
 def _row_lists(mask: BoolArray) -> list[list[int]]:
     """The column indices of the True entries of each row of a (U, M) mask, as lists."""
     rows, cols = np.nonzero(mask)
-    bounds = np.searchsorted(rows, np.arange(1, mask.shape[0]))
-    return [part.tolist() for part in np.split(cols, bounds)] if mask.shape[0] else []
+    bounds = np.searchsorted(rows, np.arange(mask.shape[0] + 1)).tolist()
+    flat = cols.tolist()
+    return [flat[bounds[i] : bounds[i + 1]] for i in range(mask.shape[0])]
 
 
 def build_tables(
