@@ -27,6 +27,10 @@ COLUMNS = {
     "fig4_peak_age": ["policy", "mean_peak_age", "ci_low", "ci_high"],
     "fig5_mean_age": ["capacity", "t", "mean_age"],
     "fig6_targets": ["capacity", "t", "n_targets", "n_missed", "unobservable"],
+    "fig4_peak_age_dist": ["policy", "peak_age", "count", "share"],
+    "period_counts": ["policy", "capacity", "run", "mean_reports", "mean_unobservable"],
+    "turn_flags": ["target_id", "node", "cpi", "dv", "big", "flagged"],
+    "retirements": ["node", "target_id", "last_cpi", "dropped", "delay"],
     "runs": [
         "policy",
         "capacity",
@@ -76,6 +80,10 @@ def check(out: Path) -> list[str]:
         pol = set(pd.read_parquet(out / "fig3_policy_ecdf.parquet")["policy"])
         if pol != {"aoi", "ucb", "random"}:
             problems.append(f"fig3_policy_ecdf.parquet: policies {sorted(pol)}")
+    if (out / "period_counts.parquet").is_file():
+        same = pd.read_parquet(out / "period_counts.parquet").get("same_as_grid")
+        if same is None or not bool(same.all()):
+            problems.append("period_counts.parquet: sampled runs differ from the grid's")
     md, html = out / "report.md", out / "report.html"
     if not md.is_file() or "holds" not in md.read_text():
         problems.append(f"{md}: missing or without verdicts")

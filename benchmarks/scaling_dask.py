@@ -36,7 +36,7 @@ import pandas as pd
 
 import crnsim
 from crnsim.experiments import make_tasks, run_grid, run_task
-from crnsim.reproduce import paper_grid
+from crnsim.paper.reproduce import paper_grid
 
 
 def machine() -> dict[str, Any]:

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from crnsim import claims as cl
-from crnsim.claims import COLUMNS, VERDICTS, evaluate_claims
+from crnsim.paper import rules as cl
+from crnsim.paper.claims import COLUMNS, VERDICTS, evaluate_claims
 
 N_NODES, MEAN_TARGETS, P_O = 15, 20.0, 0.2
 FLOOR = MEAN_TARGETS * (1 - P_O) ** N_NODES
@@ -94,6 +94,10 @@ def make_data(
     aoi: np.ndarray | None = None,
     spike: float = 15.0,
     n_periods: int = 200,
+    reports: float = 7.6,
+    unobservable: float = FLOOR,
+    turns_flagged: float = 1.0,
+    retire_delay: int = 3,
 ) -> dict[str, pd.DataFrame]:
     age = age or AGE
     missed = missed or MISSED
@@ -161,6 +165,22 @@ def make_data(
                 }
             )
     ucb_curve = ecdf(3.0, lost=0.2) if ucb is None else ucb
+    counts = pd.DataFrame(
+        [
+            {
+                "policy": pol,
+                "capacity": cap,
+                "run": run,
+                "mean_reports": reports + 1.5,
+                "mean_heard": reports + 0.1 * ((run % 3) - 1),
+                "max_heard": int(reports) + 6,
+                "max_reports": int(reports) + 6,
+                "mean_unobservable": unobservable + 0.05 * ((run % 3) - 1),
+            }
+            for pol, cap in (("aoi", 5), ("ucb", 5), ("random", 5), ("aoi", 2))
+            for run in range(10)
+        ]
+    )
     return {
         "fig1_single_track": fig1_table(),
         "fig2_capacity_ecdf": ecdf_table("capacity", {c: ecdf(s) for c, s in cap_scales.items()}),
@@ -176,6 +196,26 @@ def make_data(
         "fig5_mean_age": fig5,
         "fig6_targets": fig6,
         "runs": pd.DataFrame(rows),
+        "period_counts": counts,
+        "turn_flags": pd.DataFrame(
+            {
+                "target_id": np.arange(20),
+                "node": 0,
+                "cpi": 10,
+                "dv": 6.0,
+                "big": True,
+                "flagged": np.arange(20) < round(20 * turns_flagged),
+            }
+        ),
+        "retirements": pd.DataFrame(
+            {
+                "node": 0,
+                "target_id": np.arange(8),
+                "last_cpi": 50,
+                "dropped": 50 + retire_delay,
+                "delay": retire_delay,
+            }
+        ),
     }
 
 
@@ -206,10 +246,12 @@ SEVERAL = "several time steps"
 MISSED_DEC = "inversely correlated"
 SPIKE = "spikes"
 FLOOR_LT1 = "<1 unobservable"
-FULL = "Even in the case of full feedback"
 ACCURATE = "accurate track"
 TURN = "changes velocity"
-RETIRE = "turns and retires"
+OBS_TURNS = "part 1 of 2: turns"
+RETIRE = "part 2 of 2: retires"
+FULL_SOME = "part 1 of 2: some missed"
+FULL = "part 2 of 2: as many as the unobservable"
 
 
 def test_table_shape_and_verdict_values():
@@ -225,6 +267,7 @@ def test_paper_like_data_supports_the_claims():
     expected = {
         ACCURATE: "holds",
         TURN: "holds",
+        OBS_TURNS: "holds",
         RETIRE: "holds",
         VERY_SLIGHT: "holds",
         MUCH: "holds",
@@ -242,6 +285,7 @@ def test_paper_like_data_supports_the_claims():
         MISSED_DEC: "holds",
         SPIKE: "holds",
         FLOOR_LT1: "holds",
+        FULL_SOME: "holds",
         FULL: "holds",
     }
     got = {k: verdict(table, k) for k in expected}
@@ -322,9 +366,22 @@ def test_missed_and_floor_claims_flip():
     assert verdict(table, FULL) == "does not hold"
     # 1.2 missed: some, under twice the floor, but not ≈ it.
     assert verdict(evaluate(make_data(missed={**MISSED, 15: 1.2})), FULL) == "partly"
-    # With p_o = 0.05 the floor is 20 · 0.95^15 ≈ 9.3: not "< 1".
-    table = evaluate_claims(make_data(), N_NODES, MEAN_TARGETS, 0.05)
+    # The verdict follows the unobservable targets counted in the runs, not the formula.
+    table = evaluate(make_data(unobservable=1.4))
     assert verdict(table, FLOOR_LT1) == "does not hold"
+    assert verdict(evaluate(make_data(unobservable=0.995)), FLOOR_LT1) == "partly"
+    # Full feedback against the measured count: 0.75 missed is not ≈ 1.4 unobservable.
+    assert verdict(table, FULL) == "partly"
+    assert verdict(evaluate(make_data(missed={**MISSED, 15: -0.05})), FULL_SOME) == "does not hold"
+
+
+def test_bound_claim_follows_the_measured_reports():
+    assert verdict(evaluate(make_data(reports=8.1)), EIGHT) == "holds"  # within 5%
+    assert verdict(evaluate(make_data(reports=9.5)), EIGHT) == "partly"
+    assert verdict(evaluate(make_data(reports=12.0)), EIGHT) == "does not hold"
+    data = make_data()
+    del data["period_counts"]
+    assert verdict(evaluate(data), EIGHT) == "not tested"
 
 
 def test_spike_depends_on_start_mode_and_data():
@@ -338,14 +395,17 @@ def test_spike_depends_on_start_mode_and_data():
     assert verdict(short, SPIKE) == "not tested"
 
 
-def test_fig1_flags_flip():
-    data = make_data()
-    data["fig1_single_track"] = fig1_table(flags=False)
-    table = evaluate(data)
+def test_turn_and_retirement_claims_flip():
+    table = evaluate(make_data(turns_flagged=0.3))
     assert verdict(table, TURN) == "does not hold"
-    assert verdict(table, RETIRE) == "does not hold"
-    # A table that stops at the target's last CPI cannot show the retirement flag.
-    data["fig1_single_track"] = fig1_table().iloc[:80]
+    assert verdict(table, OBS_TURNS) == "does not hold"
+    assert verdict(table, RETIRE) == "holds"  # the other part has its own verdict
+    assert verdict(evaluate(make_data(turns_flagged=0.6)), TURN) == "partly"
+    late = evaluate(make_data(retire_delay=30))
+    assert verdict(late, RETIRE) == "does not hold"
+    assert verdict(late, OBS_TURNS) == "holds"
+    data = make_data()
+    data["retirements"] = data["retirements"].iloc[0:0]
     assert verdict(evaluate(data), RETIRE) == "not tested"
 
 
@@ -358,11 +418,10 @@ def test_fig1_inaccurate_track():
 
 
 def test_no_data_means_not_tested():
+    # No verdict rests on the parameters alone: without data, nothing is tested.
     table = evaluate({})
-    computed = {EIGHT, FLOOR_LT1}  # arithmetic on the parameters alone
     for claim, v in zip(table["claim"], table["verdict"], strict=True):
-        if not any(c in claim for c in computed):
-            assert v == "not tested", claim
+        assert v == "not tested", claim
 
 
 def test_rules_follow_the_module_thresholds(monkeypatch: pytest.MonkeyPatch):

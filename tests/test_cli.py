@@ -19,7 +19,7 @@ def test_run_prints_a_summary_and_writes_tables(tmp_path):
     out = tmp_path / "o"
     res = run("run", "--n-cpi", "200", "--seed", "2", "--out", str(out), "--trace")
     assert res.exit_code == 0, res.output
-    assert "mean error" in res.output and "tracks < 5" in res.output
+    assert "error" in res.output and "< 5 m" in res.output and "aoi" in res.output
     for name in (
         "periods",
         "errors",
@@ -179,3 +179,52 @@ def test_policy_options_reach_the_policy():
 def test_bad_policy_options(args, needle):
     res = run("run", "--n-cpi", "50", *args)
     assert res.exit_code == 2 and needle in res.output
+
+
+def test_each_ignored_or_implied_option_says_what_happens_in_one_line(tmp_path):
+    res = run("run", "--n-cpi", "100", "--trace")
+    assert res.exit_code == 0
+    notes = [line for line in res.output.splitlines() if line.startswith("crnsim: note:")]
+    assert notes == [
+        "crnsim: note: --trace without --out: nothing would keep the per-CPI tables, so none "
+        "are made"
+    ]
+    res = run("run", "--n-cpi", "100", "--capacity", "20")
+    assert (
+        "crnsim: note: C = 20 > M = 15: each update period polls all 15 nodes (full " in res.output
+    )
+    res = run("run", "--n-cpi", "100", "--policy", "full", "--capacity", "5")
+    assert "--policy full polls all M = 15 nodes; --capacity 5 is ignored" in res.output
+    assert "C = 15" in res.output
+
+
+def test_terminal_output_is_whole_at_80_columns(tmp_path):
+    code = (
+        "import sys; from crnsim.cli import main; "
+        "sys.argv = ['crnsim', 'run', '--n-cpi', '100', '--policy', 'aoi', "
+        "'--method', 'coverage-greedy']; main()"
+    )
+    env = {"COLUMNS": "80", "PATH": "/usr/bin:/bin"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    ).stdout
+    assert max(len(line) for line in out.splitlines()) <= 80
+    assert "aoi:method=coverage-greedy" in out and "…" not in out
+
+
+def test_animate_writes_a_gif_of_a_tiny_run(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "a" / "run.gif"
+    res = run("animate", str(out), "--n-cpi", "40", "--frames", "4", "--fps", "4")
+    assert res.exit_code == 0, res.output
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == 4
+    assert [p.name for p in out.parent.iterdir()] == ["run.gif"]  # no temporary file left
+
+
+def test_animate_bad_suffix_is_one_line_exit_2(tmp_path):
+    res = run("animate", str(tmp_path / "run.avi"), "--n-cpi", "40")
+    assert res.exit_code == 2
+    assert "must end in .gif or .mp4" in res.output
+    assert not (tmp_path / "run.avi").exists()

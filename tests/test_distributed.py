@@ -47,7 +47,7 @@ def scheduler():
 def test_local_backend_imports_no_dask():
     code = (
         "import sys; import crnsim.cli, crnsim.experiments, crnsim.experiments.sweep; "
-        "import crnsim.reproduce; "
+        "import crnsim.paper.reproduce; "
         "assert not {'dask', 'distributed'} & set(sys.modules), 'dask imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from crnsim.errors import ConfigError
-from crnsim.figures import plot_all
-from crnsim.report import write_report
+from crnsim.paper.figures import plot_all
+from crnsim.paper.report import write_report
 from tests.test_claims import MEAN_TARGETS, N_NODES, P_O, make_data
 
 SCENARIO = {"M, radar nodes": 15, "C, capacity": "15, 10, 5, 2", "p_o": 0.2}
@@ -26,7 +26,7 @@ PROVENANCE = {
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory):
-    from crnsim.claims import evaluate_claims
+    from crnsim.paper.claims import evaluate_claims
 
     out = tmp_path_factory.mktemp("report")
     data = make_data(n_periods=60)
@@ -62,6 +62,9 @@ def test_markdown_has_every_claim_verdict_figure_and_provenance(built):
     assert "](figures/fig2_capacity_ecdf.png)" in text
     assert "[PDF](figures/fig4_peak_age.pdf)" in text
     assert "| M, radar nodes | 15 |" in text
+    # Findings first: the verdicts come before the figures, the scenario and provenance.
+    order = [text.index(h) for h in ("## Verdicts", "## Terms", "## Figures", "## Scenario")]
+    assert order == sorted(order) and order[0] < text.index("## Provenance")
     assert "| Root seed | 12345 |" in text
     assert "| Wall time | 12.3 s |" in text
     assert "| backend | numpy |" in text
@@ -75,7 +78,7 @@ def test_markdown_has_every_claim_verdict_figure_and_provenance(built):
 def test_markdown_table_rows_have_four_cells(built):
     _, md, _, claims = built
     lines = md.read_text(encoding="utf-8").splitlines()
-    start = lines.index("| Figure | Claim (the paper's words) | Measured | Verdict |")
+    start = lines.index("| Figure | Claim (the paper's words) | Verdict | Measured |")
     rows = lines[start + 2 : start + 2 + len(claims)]
     for row in rows:
         assert len(re.split(r"(?<!\\)\|", row)) == 6  # 4 cells between 5 unescaped pipes
@@ -124,3 +127,30 @@ def test_missing_figure_or_claims_column_is_a_config_error(tmp_path: Path):
             provenance={},
             figures=[],
         )
+
+
+def test_banner_first_terms_defined_and_units_shown(tmp_path: Path):
+    from crnsim.paper.claims import evaluate_claims
+    from crnsim.paper.reproduce import UNITS, scenario_table
+    from crnsim.scenario import Scenario
+
+    data = make_data()
+    claims = evaluate_claims(data, N_NODES, MEAN_TARGETS, P_O)
+    table = scenario_table(Scenario())
+    md, html = write_report(
+        tmp_path,
+        scenario_table=table,
+        claims=claims,
+        provenance={"wall_time": 3.0, "resumed": True, "sessions": 2},
+        figures=[],
+        banner="Quick run: 4 runs.",
+    )
+    text = md.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    assert lines[4] == "> **Quick run: 4 runs.**"  # right under the title
+    assert "**informative thresholds**" in text and "**pp (percentage points)**" in text
+    assert "| Resumed | True |" in text and "| Sessions | 2 |" in text
+    assert "| Symbol | Parameter | Value | Unit | Meaning |" in text
+    assert "| d_I | flag_threshold | 5 | m |" in text
+    assert set(UNITS) == set(Scenario.model_fields)  # every field has a unit entry
+    assert 'class="banner"' in html.read_text(encoding="utf-8")

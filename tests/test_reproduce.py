@@ -1,8 +1,12 @@
+import re
+
 import numpy as np
 import pandas as pd
+import pytest
 
-from crnsim.reproduce import mean_ci, turn_flags
+from crnsim.paper.reproduce import turn_flags
 from crnsim.scenario import Scenario
+from crnsim.tables import mean_ci
 
 
 def test_turn_flags_on_a_synthetic_trace():
@@ -49,15 +53,74 @@ def test_mean_ci_by_hand():
 
 
 def test_turn_claim_verdict_follows_the_data():
-    from crnsim.claims import evaluate_claims
+    from crnsim.paper.claims import evaluate_claims
 
     def verdict(flagged, big):
         table = pd.DataFrame({"dv": 1.0, "big": big, "flagged": flagged})
         claims = evaluate_claims({"turn_flags": table}, 15, 20.0, 0.2)
-        row = claims[claims["claim"].str.contains("every track of run 0")]
+        row = claims[claims["claim"].str.contains("changes velocity")]
         assert len(row) == 1
         return row["verdict"].iloc[0]
 
     assert verdict([True] * 10, [False] * 10) == "holds"
     assert verdict([True] * 3 + [False] * 7, [True] * 3 + [False] * 7) == "partly"
     assert verdict([True] * 2 + [False] * 8, [False] * 10) == "does not hold"
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory):
+    """A tiny reproduction (2 runs of 600 CPIs), run once, then resumed."""
+    from crnsim.paper.reproduce import run_reproduce
+
+    out = tmp_path_factory.mktemp("tiny") / "paper"
+    first = run_reproduce(out, runs=2, quick=True, workers=1, progress=False)
+    second = run_reproduce(out, runs=2, quick=True, workers=1, progress=False, resume=True)
+    return out, first, second
+
+
+@pytest.mark.slow
+def test_sampled_runs_are_the_grid_runs_and_feed_fig4(tiny):
+    out, _, _ = tiny
+    counts = pd.read_parquet(out / "period_counts.parquet")
+    assert counts["same_as_grid"].all()
+    dist = pd.read_parquet(out / "fig4_peak_age_dist.parquet")
+    assert set(dist["policy"]) == {"aoi", "ucb", "random"}
+    np.testing.assert_allclose(dist.groupby("policy")["share"].sum(), 1.0)
+
+
+@pytest.mark.slow
+def test_fig1_track_is_picked_from_the_data_with_a_flagged_turn(tiny):
+    out, _, _ = tiny
+    track = pd.read_parquet(out / "fig1_single_track.parquet")
+    flags = pd.read_parquet(out / "turn_flags.parquet")
+    node, target = track.attrs["node"], track.attrs["target_id"]
+    mine = flags[(flags["node"] == node) & (flags["target_id"] == target)]
+    assert mine["flagged"].any()  # the node flags one of this target's turns
+    assert "turn" in set(track["cause"]) and track["turn"].any()
+    causes = track.loc[track["flag"], "cause"]
+    assert causes.isin(["birth", "turn", "retirement", "innovation"]).all()
+
+
+@pytest.mark.slow
+def test_quick_report_says_so_first_and_provenance_survives_resume(tiny):
+    out, first, second = tiny
+    text = (out / "report.md").read_text(encoding="utf-8")
+    assert text.splitlines()[4].startswith("> **Quick run: 2 runs of 600 CPIs")
+    assert "| Resumed | True |" in text and "| Sessions | 2 |" in text
+    total = first["wall_time"] + second["wall_time"]
+    shown = float(re.search(r"\| Wall time \| ([\d.]+) s", text).group(1))
+    assert shown == pytest.approx(total, abs=0.2)
+    # The bound's verdict rests on measured reports, not on the arithmetic alone.
+    assert "N̄ p_o C = 20 × 0.2 × 2 = 8.00. Measured" in text
+
+
+@pytest.mark.slow
+def test_real_report_in_a_browser(tiny, tmp_path):
+    from tests.test_report_browser import CHROMIUM, render
+
+    if CHROMIUM is None:
+        pytest.skip("no Chromium on PATH (Debian: apt-get install chromium)")
+    out, _, _ = tiny
+    res = render(out / "report.html", 1000, tmp_path)
+    assert res["images"] == 6 and res["broken"] == []
+    assert res["scroll"] <= res["viewport"] and res["wide"] == [], res

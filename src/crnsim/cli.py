@@ -6,7 +6,6 @@ as one line naming what is wrong, with exit status 2 and nothing written.
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -14,12 +13,11 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from crnsim import __version__
 from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
-from crnsim.policies import POLICY_NAMES
+from crnsim.policies import POLICY_NAMES, Full
 from crnsim.policies import label as policy_label
 from crnsim.policies.registry import from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
@@ -68,23 +66,24 @@ def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
     return Scenario(**given)
 
 
-def summary_table(title: str, rows: dict[str, dict[str, float]], note: str | None = None) -> Table:
-    """A rich table of summaries, one row per label."""
-    table = Table(title=title, caption=note)
-    table.add_column("policy", overflow="fold")  # a long spec wraps, never cut
-    cols = [
-        ("mean_error", "mean error (m)", "{:.2f}"),
-        ("frac_under_5m", "tracks < 5 m", "{:.1%}"),
-        ("mean_age", "mean age Δ", "{:.2f}"),
-        ("mean_peak_age", "mean peak age", "{:.2f}"),
-        ("mean_missed", "missed targets", "{:.2f}"),
-    ]
-    for _, header, _ in cols:
-        table.add_column(header, justify="right")
-    for label, s in rows.items():
-        cells = ["–" if math.isnan(s[key]) else fmt.format(s[key]) for key, _, fmt in cols]
-        table.add_row(label, *cells)
-    return table
+def print_summary(
+    title: str, rows: list[dict[str, Any]], labels: list[str], note: str | None = None
+) -> None:
+    """Print a summary table whole at the terminal's width (80 columns in a pipe)."""
+    from crnsim.console import summary_table
+
+    console.print(summary_table(title, rows, labels, note=note, width=console.width))
+
+
+def _error_axis(value: str) -> bool:
+    if value not in ("log", "linear"):
+        raise ConfigError(f"--error-axis must be log or linear, got {value!r}")
+    return value == "log"
+
+
+def note(message: str) -> None:
+    """One line on stderr saying what crnsim does about an option."""
+    err_console.print(f"crnsim: note: {message}", highlight=False, markup=False, soft_wrap=True)
 
 
 def policy_from_options(
@@ -208,6 +207,16 @@ def run(
     except ConfigError as exc:
         stack.close()
         fail(str(exc))
+    if trace and out is None:
+        note("--trace without --out: nothing would keep the per-CPI tables, so none are made")
+        trace = False
+    if isinstance(pol, Full) and capacity is not None:
+        note(f"--policy full polls all M = {sc.n_nodes} nodes; --capacity {capacity} is ignored")
+    elif sc.capacity > sc.n_nodes:
+        note(
+            f"C = {sc.capacity} > M = {sc.n_nodes}: each update period polls all {sc.n_nodes} "
+            "nodes (full feedback)"
+        )
     name = policy_label(pol)
     with stack:
         result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
@@ -216,16 +225,12 @@ def run(
                 write_run(folder, result, name=name, seed=seed)
         except ConfigError as exc:
             fail(str(exc))
-    note = None
-    if result.scenario.full_feedback:
-        note = f"C = {result.scenario.capacity} ≥ M = {result.scenario.n_nodes}: full feedback."
-    console.print(
-        summary_table(
-            f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity}, "
-            f"{result.scenario.n_cpi} CPIs, {len(result.periods)} update periods, seed {seed}",
-            {name: result.summary()},
-            note,
-        )
+    print_summary(
+        f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity}, "
+        f"{result.scenario.n_cpi} CPIs, {len(result.periods)} update periods, seed {seed}",
+        [{"policy": name, **result.summary()}],
+        ["policy"],
+        "C ≥ M: full feedback." if result.scenario.full_feedback else None,
     )
     if out is not None:
         console.print(f"wrote {out}")
@@ -306,9 +311,15 @@ def reproduce(
     scheduler: Scheduler = None,
     block_seconds: BlockSeconds = BLOCK_SECONDS,
     force: Force = False,
+    style: Annotated[
+        str, typer.Option(help="Figure style: ieee (one 3.5 in column, 8 pt) or slides.")
+    ] = "ieee",
+    error_axis: Annotated[
+        str, typer.Option("--error-axis", help="ECDF error axis: log (default) or linear.")
+    ] = "log",
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold."""
-    from crnsim.reproduce import run_reproduce
+    from crnsim.paper.reproduce import run_reproduce
 
     try:
         res = run_reproduce(
@@ -322,19 +333,21 @@ def reproduce(
             scheduler=scheduler,
             block_seconds=block_seconds,
             force=force,
+            style=style,
+            log_error=_error_axis(error_axis),
         )
     except ConfigError as exc:
         fail(str(exc))
     except KeyboardInterrupt:
         interrupted(out)
+    from crnsim.experiments import METRICS
+
     table = res["table"]
-    rows = {}
-    for (policy, cap), g in table.groupby(["policy", "capacity"], sort=False):
-        rows[f"{policy}, C = {cap}"] = {
-            k: float(g[k].mean())
-            for k in ("mean_error", "frac_under_5m", "mean_age", "mean_peak_age", "mean_missed")
-        }
-    console.print(summary_table(f"crnsim reproduce: {res['runs']} runs per curve", rows))
+    rows = [
+        {"policy": policy, "C": cap, **{k: float(g[k].mean()) for k in METRICS}}
+        for (policy, cap), g in table.groupby(["policy", "capacity"], sort=False)
+    ]
+    print_summary(f"crnsim reproduce: {res['runs']} runs per curve", rows, ["policy", "C"])
     verdicts = res["claims"]["verdict"].value_counts().to_dict()
     console.print("claims: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
     console.print(
@@ -386,8 +399,18 @@ def sweep(
         fail(str(exc))
     except KeyboardInterrupt:
         interrupted(target)
-    console.print(
-        summary_table(f"crnsim sweep {file.name}: {grid.runs} runs per point", res["summary"])
+    from crnsim.experiments import METRICS
+
+    fields = sorted({k for p in grid.points for k in p})
+    rows = [
+        {
+            **dict(zip([*fields, "policy"], key, strict=True)),
+            **{m: float(g[m].mean()) for m in METRICS},
+        }
+        for key, g in res["table"].groupby([*fields, "policy"], sort=False)
+    ]
+    print_summary(
+        f"crnsim sweep {file.name}: {grid.runs} runs per point", rows, [*fields, "policy"]
     )
     console.print(f"wrote {res['out']}")
 
@@ -395,6 +418,36 @@ def sweep(
 def _terminate(signum: int, frame: object) -> None:
     """SIGTERM (and SIGHUP) as Ctrl-C: every cleanup of an interrupt runs (no .tmp left)."""
     raise KeyboardInterrupt
+
+
+@app.command()
+def animate(
+    file: Annotated[Path, typer.Argument(help="Output file: .gif (Pillow) or .mp4 (ffmpeg).")],
+    policy: Annotated[
+        str, typer.Option(help=f"Selection policy: {', '.join(POLICY_NAMES)}.")
+    ] = "aoi",
+    method: Annotated[str | None, typer.Option(help="AoI solver (see crnsim run).")] = None,
+    capacity: Annotated[int | None, typer.Option(help="C, nodes polled per update period.")] = None,
+    nodes: Annotated[int | None, typer.Option(help="M, number of radar nodes.")] = None,
+    n_cpi: Annotated[int, typer.Option("--n-cpi", help="CPIs simulated.")] = 400,
+    seed: Annotated[int, typer.Option(help="Seed; fixes the run bit for bit.")] = 0,
+    config: Annotated[Path | None, typer.Option(help="TOML file of Scenario fields.")] = None,
+    fps: Annotated[int, typer.Option(help="Update periods per second of video.")] = 8,
+    frames: Annotated[
+        int | None, typer.Option(help="Only the first N update periods (default: all).")
+    ] = None,
+) -> None:
+    """Animate one run: targets and their true paths, FC track ages and errors, and which
+    nodes are polled in each update period (and which were available)."""
+    from crnsim.animation import animate as write_animation
+
+    try:
+        sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
+        pol = policy_from_options(policy, method=method)
+        path = write_animation(file, sc, pol, seed=seed, fps=fps, max_frames=frames)
+    except ConfigError as exc:
+        fail(str(exc))
+    console.print(f"wrote {path}")
 
 
 def main() -> None:

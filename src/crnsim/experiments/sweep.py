@@ -9,9 +9,9 @@ import pandas as pd
 
 from crnsim.experiments.grid import METRICS, Grid
 from crnsim.experiments.runner import BLOCK_SECONDS, grid_folder, run_grid
-from crnsim.figures import age_figure, ecdf_figure, save_figure
 from crnsim.io import write_parquet
-from crnsim.reproduce import ecdf_table, series_table
+from crnsim.plots import facet_figure, save_figure, style
+from crnsim.tables import ecdf_table, series_table
 
 
 def combo_label(row: pd.Series, fields: list[str]) -> str:
@@ -59,8 +59,19 @@ def run_sweep(
         ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
         write_parquet(ecdf, stage / "ecdf.parquet")
         write_parquet(ages, stage / "age.parquet")
-        save_figure(ecdf_figure(ecdf, "combo", title=f"{grid.runs} runs per line"), stage, "ecdf")
-        save_figure(age_figure(ages, "combo", title="Mean age of active tracks"), stage, "age")
+        # One panel per value of the first grid variable; lines by the rest and the policy.
+        facet, rest = (fields[0], fields[1:]) if fields else (None, [])
+        key = table.drop_duplicates("combo").set_index("combo")
+        line = pd.Series([combo_label(r, rest) for _, r in key.iterrows()], index=key.index)
+        for df in (ecdf, ages):
+            df["line"] = df["combo"].map(line)
+            if facet is not None:
+                df[facet] = df["combo"].map(key[facet])
+        title = f"{grid.runs} runs per line"
+        with style("ieee"):
+            ecdf_fig = facet_figure(ecdf, facet, "line", kind="ecdf", title=title, log_x=True)
+            save_figure(ecdf_fig, stage, "ecdf")
+            save_figure(facet_figure(ages, facet, "line", kind="age", title=title), stage, "age")
     summary = {
         label: {k: float(g[k].mean()) for k in METRICS}
         for label, g in table.groupby("combo", sort=False)

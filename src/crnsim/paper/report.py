@@ -1,7 +1,7 @@
 """The reproduction report: a Markdown file and a self-contained HTML file.
 
-:func:`write_report` renders the scenario, the claims table of :mod:`crnsim.claims`, the
-figures of :mod:`crnsim.figures` and the provenance of the runs. ``report.md`` links the
+:func:`write_report` renders the scenario, the claims table of :mod:`crnsim.paper.claims`, the
+figures of :mod:`crnsim.paper.figures` and the provenance of the runs. ``report.md`` links the
 figure files; ``report.html`` embeds the PNGs as base64 and carries its own CSS, so it can
 be mailed or archived alone.
 """
@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from crnsim.errors import ConfigError
+from crnsim.paper.rules import TERMS, VERDICT_RULE
 
 TITLE = "crnsim reproduction report"
 PAPER = (
@@ -24,14 +25,33 @@ PAPER = (
     "track-sensitive Age-of-Information node selection"
 )
 
-#: Display titles of the figure stems of :data:`crnsim.figures.FIGURES`.
+#: Display titles of the figure stems of :data:`crnsim.paper.figures.FIGURES`.
 FIGURE_TITLES: dict[str, str] = {
-    "fig1_single_track": "Fig. 1: single-node track of one target, with flags",
-    "fig2_capacity_ecdf": "Fig. 2: tracks under an error threshold, by capacity",
+    "fig1_single_track": "Fig. 1: one node's track of one target, and its flags",
+    "fig2_capacity_ecdf": "Fig. 2: tracks under an error threshold, by capacity (AoI)",
     "fig3_policy_ecdf": "Fig. 3: tracks under an error threshold, by policy (C = 5)",
-    "fig4_peak_age": "Fig. 4: mean peak age, by policy",
-    "fig5_mean_age": "Fig. 5: mean age of active tracks, by capacity",
-    "fig6_targets": "Fig. 6: live targets and missed tracks, by capacity",
+    "fig4_peak_age": "Fig. 4: distribution of peak ages, by policy (C = 5)",
+    "fig5_mean_age": "Fig. 5: mean age of active tracks, by capacity (AoI)",
+    "fig6_targets": "Fig. 6: live and missed targets, by capacity (AoI)",
+}
+
+#: What each figure shows, under it.
+FIGURE_CAPTIONS: dict[str, str] = {
+    "fig1_single_track": "Grey: the target's true path; blue: the node's estimate; the filled "
+    "dot is the start and arrows the direction; crosses are true turns. Markers give each "
+    "flag's cause: the track's birth, a turn (an innovation ≥ d_I within 10 CPIs after a true "
+    "turn), the retirement of the track, or another large innovation. The node and target "
+    "are chosen from the data: a pair in which the node flags a large turn.",
+    "fig2_capacity_ecdf": "Time-averaged share of the FC's active tracks whose position error "
+    "is under each threshold, mean over runs with its 95% confidence band.",
+    "fig3_policy_ecdf": "As Fig. 2, at C = 5, for each selection policy.",
+    "fig4_peak_age": "Left: each run's mean peak age (the age a track had just before an "
+    "update reset it), with quartile boxes and the mean's 95% CI. Right: share of all age "
+    "resets whose peak age is at least k, pooled over the sampled runs (log axis).",
+    "fig5_mean_age": "Mean age Δ of the FC's active tracks in each update period, mean over runs.",
+    "fig6_targets": "Top: live targets. Bottom: missed targets (live targets the FC holds no "
+    "track of), on a log axis; the dashed line is the expected number of targets no node "
+    "can see, N̄(1 − p_o)^M.",
 }
 
 #: Provenance keys shown first, with their labels; other keys follow as given.
@@ -41,6 +61,9 @@ PROVENANCE_LABELS: dict[str, str] = {
     "runs": "Runs",
     "wall_time": "Wall time",
     "wall_time_s": "Wall time",
+    "resumed": "Resumed",
+    "sessions": "Sessions",
+    "this_session": "Wall time of this session",
     "machine": "Machine",
 }
 
@@ -64,7 +87,13 @@ th { background: #f3f3f3; }
 td.verdict { font-weight: 600; white-space: nowrap; }
 .holds { background: #e3f4e1; } .partly { background: #fff4d6; }
 .fails { background: #fbe1e1; } .untested { background: #eeeeee; }
-figure { margin: 1.5rem 0; } figure img { max-width: 100%; border: 1px solid #eee; }
+table { max-width: 100%; } td { overflow-wrap: anywhere; }
+table.claims td:nth-child(2) { min-width: 12rem; }
+figure { margin: 1.5rem 0; } figure img { max-width: min(100%, 42rem); height: auto;
+       border: 1px solid #eee; }
+.banner { background: #fff4d6; border: 1px solid #e6c46a; padding: 0.5rem 0.8rem;
+          font-weight: 600; }
+dt { font-weight: 600; } dd { margin: 0 0 0.4rem 1.2rem; }
 figcaption { font-size: 0.92rem; color: #444; }
 .muted { color: #666; font-size: 0.9rem; }
 """
@@ -107,6 +136,7 @@ class _Figure:
     def __init__(self, base: Path) -> None:
         self.stem = base.name
         self.title = FIGURE_TITLES.get(self.stem, self.stem)
+        self.caption = FIGURE_CAPTIONS.get(self.stem, "")
         png, pdf = base.with_name(base.name + ".png"), base.with_name(base.name + ".pdf")
         self.png = png if png.is_file() else None
         self.pdf = pdf if pdf.is_file() else None
@@ -164,33 +194,57 @@ def _md_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> list[s
     return lines
 
 
+def _scenario_rows(table: pd.DataFrame | Mapping[str, object]) -> tuple[list[str], list[list]]:
+    if isinstance(table, pd.DataFrame):
+        return [str(c) for c in table.columns], table.astype(object).values.tolist()
+    return ["Parameter", "Value"], [[k, v] for k, v in table.items()]
+
+
+def _terms(claims: pd.DataFrame, terms: Mapping[str, str]) -> list[tuple[str, str]]:
+    """The terms that the claims table uses (all of them if it names none)."""
+    text = " ".join(claims["measured"].astype(str)) + " " + " ".join(claims["claim"])
+    used = [(k, v) for k, v in terms.items() if k.split(" (")[0].lower() in text.lower()]
+    return used or list(terms.items())
+
+
 def _markdown(
     out_dir: Path,
-    scenario_table: Mapping[str, object],
+    scenario_table: pd.DataFrame | Mapping[str, object],
     claims: pd.DataFrame,
     provenance: Mapping[str, object],
     figures: list[_Figure],
     notes: Sequence[str],
+    banner: str | None,
+    terms: Mapping[str, str],
 ) -> str:
-    lines = [f"# {TITLE}", "", f"Reproduction of {PAPER}.", "", "## Scenario", ""]
-    lines += _md_table(["Parameter", "Value"], scenario_table.items())
-    lines += ["", "## Claims", "", _verdict_counts(claims), ""]
+    lines = [f"# {TITLE}", "", f"Reproduction of {PAPER}.", ""]
+    if banner:
+        lines += [f"> **{banner}**", ""]
+    lines += ["## Verdicts", "", _verdict_counts(claims) + " " + VERDICT_RULE, ""]
     lines += _md_table(
-        ["Figure", "Claim (the paper's words)", "Measured", "Verdict"],
+        ["Figure", "Claim (the paper's words)", "Verdict", "Measured"],
         (
-            (r.figure, f"“{r.claim}”", r.measured, f"**{r.verdict}**")
+            (r.figure, f"“{r.claim}”", f"**{r.verdict}**", r.measured)
             for r in claims.itertuples(index=False)
         ),
     )
+    lines += ["", "## Terms", ""]
+    lines += [f"- **{k}**: {v}" for k, v in _terms(claims, terms)]
     lines += ["", "## Figures", ""]
     for f in figures:
         lines += [f"### {f.title}", ""]
         if f.png is not None:
             lines += [f"![{f.title}]({_rel(f.png, out_dir)})", ""]
+        if f.caption:
+            lines += [f.caption, ""]
         if f.pdf is not None:
             lines += [f"[PDF]({_rel(f.pdf, out_dir)})", ""]
     if not figures:
         lines += ["No figures.", ""]
+    header, rows = _scenario_rows(scenario_table)
+    lines += ["## Scenario", ""]
+    lines += _md_table(header, rows)
+    lines += [""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
     lines += ["## Provenance", ""]
@@ -215,11 +269,13 @@ def _html_table(header: Sequence[str], rows: Iterable[Sequence[object]]) -> list
 
 def _html(
     out_dir: Path,
-    scenario_table: Mapping[str, object],
+    scenario_table: pd.DataFrame | Mapping[str, object],
     claims: pd.DataFrame,
     provenance: Mapping[str, object],
     figures: list[_Figure],
     notes: Sequence[str],
+    banner: str | None,
+    terms: Mapping[str, str],
 ) -> str:
     parts = [
         "<!DOCTYPE html>",
@@ -233,32 +289,40 @@ def _html(
         "<body>",
         f"<h1>{html.escape(TITLE)}</h1>",
         f'<p class="muted">Reproduction of {html.escape(PAPER)}.</p>',
-        "<h2>Scenario</h2>",
-        *_html_table(["Parameter", "Value"], scenario_table.items()),
-        "<h2>Claims</h2>",
-        f"<p>{html.escape(_verdict_counts(claims))}</p>",
-        "<table>",
-        "<tr><th>Figure</th><th>Claim (the paper's words)</th><th>Measured</th>"
-        "<th>Verdict</th></tr>",
+    ]
+    if banner:
+        parts.append(f'<p class="banner">{html.escape(banner)}</p>')
+    parts += [
+        "<h2>Verdicts</h2>",
+        f"<p>{html.escape(_verdict_counts(claims) + ' ' + VERDICT_RULE)}</p>",
+        '<table class="claims">',
+        "<tr><th>Figure</th><th>Claim (the paper's words)</th><th>Verdict</th>"
+        "<th>Measured</th></tr>",
     ]
     for r in claims.itertuples(index=False):
         cls = _VERDICT_CLASS.get(str(r.verdict), "untested")
         parts.append(
-            f"<tr><td>{_h(r.figure)}</td><td>“{_h(r.claim)}”</td><td>{_h(r.measured)}</td>"
-            f'<td class="verdict {cls}">{_h(r.verdict)}</td></tr>'
+            f"<tr><td>{_h(r.figure)}</td><td>“{_h(r.claim)}”</td>"
+            f'<td class="verdict {cls}">{_h(r.verdict)}</td><td>{_h(r.measured)}</td></tr>'
         )
-    parts += ["</table>", "<h2>Figures</h2>"]
+    parts += ["</table>", "<h2>Terms</h2>", "<dl>"]
+    parts += [f"<dt>{_h(k)}</dt><dd>{_h(v)}</dd>" for k, v in _terms(claims, terms)]
+    parts += ["</dl>", "<h2>Figures</h2>"]
     for f in figures:
         parts.append("<figure>")
         if f.png is not None:
             data = base64.b64encode(f.png.read_bytes()).decode("ascii")
             parts.append(f'<img alt="{_h(f.title)}" src="data:image/png;base64,{data}">')
-        caption = _h(f.title)
+        caption = f"<b>{_h(f.title)}</b>"
+        if f.caption:
+            caption += f". {_h(f.caption)}"
         if f.pdf is not None:
             caption += f' (<a href="{html.escape(_rel(f.pdf, out_dir))}">PDF</a>)'
         parts += [f"<figcaption>{caption}</figcaption>", "</figure>"]
     if not figures:
         parts.append("<p>No figures.</p>")
+    header, rows = _scenario_rows(scenario_table)
+    parts += ["<h2>Scenario</h2>", *_html_table(header, rows)]
     if notes:
         parts += ["<h2>Notes</h2>", "<ul>", *(f"<li>{_h(n)}</li>" for n in notes), "</ul>"]
     parts += [
@@ -273,11 +337,13 @@ def _html(
 def write_report(
     out_dir: str | os.PathLike[str],
     *,
-    scenario_table: Mapping[str, object],
+    scenario_table: pd.DataFrame | Mapping[str, object],
     claims: pd.DataFrame,
     provenance: Mapping[str, object],
     figures: Sequence[str | os.PathLike[str]],
     notes: Sequence[str] = (),
+    banner: str | None = None,
+    terms: Mapping[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``report.md`` and a self-contained ``report.html`` into ``out_dir``.
 
@@ -286,19 +352,25 @@ def write_report(
     out_dir
         Directory of the report, created if needed; figure links are relative to it.
     scenario_table
-        Parameter → value rows of the scenario table (e.g. ``"M, radar nodes": 15``).
+        The scenario: a table (e.g. ``Symbol``, ``Parameter``, ``Value``, ``Unit``,
+        ``Meaning``), or parameter → value rows (e.g. ``"M, radar nodes": 15``).
     claims
-        The table of :func:`crnsim.claims.evaluate_claims`: ``figure``, ``claim``,
+        The table of :func:`crnsim.paper.claims.evaluate_claims`: ``figure``, ``claim``,
         ``measured``, ``verdict``.
     provenance
         Facts about the runs. ``version``, ``root_seed``, ``runs``, ``wall_time`` (seconds,
         or a string) and ``machine`` are shown first, under readable labels; other keys
         follow as given.
     figures
-        Figure files, as returned by :func:`crnsim.figures.plot_all`: ``.png`` and ``.pdf``
+        Figure files, as returned by :func:`crnsim.paper.figures.plot_all`: ``.png`` and ``.pdf``
         paths (or bare stems), grouped by stem. The HTML embeds each PNG as base64.
     notes
         Free-text remarks, one bullet each.
+    banner
+        A line shown first, above the verdicts (e.g. that this is a quick run).
+    terms
+        Term → definition, listed under the verdicts (those the claims use); by default
+        :data:`crnsim.paper.rules.TERMS`.
 
     Returns
     -------
@@ -319,6 +391,8 @@ def write_report(
     figs = _collect_figures(figures, out)
     notes = list(notes)
     md_path, html_path = out / "report.md", out / "report.html"
-    _atomic_write_text(md_path, _markdown(out, scenario_table, claims, provenance, figs, notes))
-    _atomic_write_text(html_path, _html(out, scenario_table, claims, provenance, figs, notes))
+    terms = TERMS if terms is None else terms
+    args = (out, scenario_table, claims, provenance, figs, notes, banner, terms)
+    _atomic_write_text(md_path, _markdown(*args))
+    _atomic_write_text(html_path, _html(*args))
     return md_path, html_path

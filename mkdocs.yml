@@ -1,0 +1,43 @@
+site_name: crnsim
+site_description: Node selection in communication-limited cognitive radar networks
+repo_url: https://github.com/crnsim/crnsim
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Getting started: index.md
+  - The model: model.md
+  - Policies: policies.md
+  - Your own policy: custom-policies.md
+  - Policy API and registry: policies-api.md
+  - Sweeps: sweeps.md
+  - Reproducing the paper: reproduce.md
+  - Running on Dask and Slurm: scaling.md
+  - Performance: performance.md
+  - API reference: api.md
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            filters: ["!^_"]

@@ -1,0 +1,219 @@
+"""An animation of one run: the scene, the fusion center's tracks and the nodes it polls.
+
+One frame per update period. Left, the scene: each live target's true path (its last
+CPIs as a trail) and position, coloured by the age Δ of the FC's track of it (grey: the FC
+holds no track, a missed target), with a ring whose radius is the FC's position error.
+Right, the M nodes: polled in this period, available (a raised flag) but not polled, or
+unavailable; the title says how many were available and which were polled.
+
+:func:`animate` writes a GIF (Pillow) or an MP4 (ffmpeg) with matplotlib's animation
+writers; the figure is built with the object API, never pyplot.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+import pandas as pd
+from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from crnsim.errors import ConfigError
+from crnsim.scenario import Scenario
+
+#: CPIs of true path drawn behind each target.
+TRAIL_CPI = 40
+#: Colours of the node states.
+NODE_COLORS = {"polled": "C2", "available": "C1", "unavailable": "0.85"}
+
+
+def _frames(result: Any, max_frames: int | None) -> pd.DataFrame:
+    periods = result.periods
+    return periods.iloc[:max_frames] if max_frames else periods
+
+
+def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Figure, Any]:
+    """The figure and the :class:`~matplotlib.animation.FuncAnimation` of a traced run.
+
+    Parameters
+    ----------
+    result
+        A :class:`crnsim.RunResult` from ``simulate(..., trace=True)``.
+    max_frames
+        Draw only the first update periods (all by default).
+    """
+    if result.trace is None:
+        raise ConfigError("animate: the run has no trace (simulate with trace=True)")
+    sc: Scenario = result.scenario
+    truth = result.trace["truth"]
+    frames = _frames(result, max_frames)
+    errors = result.errors.set_index("t")
+    has_est = {"x", "y"} <= set(result.errors.columns)
+    cmap = mpl.colormaps["viridis_r"]
+    age_max = max(float(result.errors["age"].quantile(0.99)) if len(result.errors) else 1.0, 2.0)
+    norm = mpl.colors.Normalize(vmin=1.0, vmax=age_max)
+
+    fig = Figure(figsize=(8.0, 4.6), layout="constrained")
+    scene, nodes = fig.subplots(1, 2, width_ratios=(2.2, 1))
+    pad = 0.05 * sc.region_size
+    x0, x1 = float(truth["x"].min()) - pad, float(truth["x"].max()) + pad
+    y0, y1 = float(truth["y"].min()) - pad, float(truth["y"].max()) + pad
+    scene.set_xlim(x0, x1)
+    scene.set_ylim(y0, y1)
+    scene.set_aspect("equal", adjustable="box")
+    scene.set_xlabel("x (m)")
+    scene.set_ylabel("y (m)")
+    fig.colorbar(
+        mpl.cm.ScalarMappable(norm=norm, cmap=cmap),
+        ax=scene,
+        shrink=0.8,
+        label="Age Δ of the FC's track (periods)",
+    )
+    trails = scene.plot([], [], color="0.6", linewidth=0.6, zorder=1)[0]
+    dots = scene.scatter([], [], s=18, zorder=3)
+    rings = scene.scatter(
+        [], [], s=[], facecolors="none", edgecolors="C3", linewidths=0.6, zorder=2
+    )
+    est = scene.scatter([], [], marker="x", s=14, color="k", zorder=4) if has_est else None
+    scene.legend(
+        handles=[
+            Patch(color="0.6", label="True paths (last CPIs)"),
+            Patch(color="0.7", label="Missed target (no FC track)"),
+            Patch(edgecolor="C3", facecolor="none", label="Ring: FC position error"),
+        ],
+        loc="upper left",
+        fontsize="x-small",
+        framealpha=0.8,
+    )
+    m = sc.n_nodes
+    cols = int(np.ceil(np.sqrt(m)))
+    gx, gy = np.arange(m) % cols, -(np.arange(m) // cols)
+    squares = nodes.scatter(gx, gy, s=260, marker="s", edgecolors="k", linewidths=0.5)
+    for k in range(m):
+        nodes.text(gx[k], gy[k], str(k), ha="center", va="center", fontsize=7)
+    nodes.set_xlim(-0.7, cols - 0.3)
+    nodes.set_ylim(float(gy.min()) - 0.7, 0.7)
+    nodes.set_aspect("equal")
+    nodes.set_axis_off()
+    nodes.legend(
+        handles=[Patch(color=c, label=s) for s, c in NODE_COLORS.items()],
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.02),
+        ncols=1,
+        fontsize="x-small",
+        frameon=False,
+    )
+    by_cpi = truth.sort_values(["target_id", "cpi"]).groupby("cpi")
+    title = fig.suptitle("", fontsize="medium")
+
+    def draw(i: int) -> list[Any]:
+        p = frames.iloc[i]
+        t, cpi = int(p["t"]), int(p["cpi"])
+        live = by_cpi.get_group(cpi) if cpi in by_cpi.groups else truth.iloc[0:0]
+        recent = truth[(truth["cpi"] > cpi - TRAIL_CPI) & (truth["cpi"] <= cpi)]
+        recent = recent[recent["target_id"].isin(live["target_id"])]
+        xs: list[float] = []
+        ys: list[float] = []
+        for _, g in recent.groupby("target_id"):
+            xs += [*g["x"].tolist(), np.nan]
+            ys += [*g["y"].tolist(), np.nan]
+        trails.set_data(xs, ys)
+        fc = errors.loc[[t]] if t in errors.index else result.errors.iloc[0:0]
+        fc = fc.set_index("track_id")
+        ids = live["target_id"].to_numpy()
+        age = fc["age"].reindex(ids).to_numpy(float)
+        color = np.where(
+            np.isnan(age)[:, None],
+            mpl.colors.to_rgba("0.7"),
+            cmap(norm(np.nan_to_num(age, nan=1.0))),
+        )
+        pos = live[["x", "y"]].to_numpy(float)
+        dots.set_offsets(pos)
+        dots.set_facecolors(color)
+        err = fc["error"].reindex(ids).to_numpy(float)
+        ok = np.isfinite(err)
+        # Ring size in points²: the error in m at the scene's scale, at least a hair.
+        scale = scene.bbox.width / (x1 - x0)
+        rings.set_offsets(pos[ok])
+        rings.set_sizes((2.0 * np.maximum(err[ok] * scale, 1.5)) ** 2)
+        if est is not None:
+            est.set_offsets(fc.loc[fc.index.intersection(ids), ["x", "y"]].to_numpy(float))
+        polled = set(map(int, p["selected"]))
+        avail = set(map(int, p["available"]))
+        state = [
+            "polled" if k in polled else "available" if k in avail else "unavailable"
+            for k in range(m)
+        ]
+        squares.set_facecolors([NODE_COLORS[s] for s in state])
+        missed = int(np.isnan(age).sum())
+        title.set_text(
+            f"{result.policy}, C = {sc.capacity}, M = {m}, seed {result.seed}: update period "
+            f"{t} (CPI {cpi})\n{len(avail)} of {m} nodes available (flag raised), polled "
+            f"{', '.join(map(str, sorted(polled)))}; {len(ids)} live targets, {missed} missed"
+        )
+        return [trails, dots, rings, squares, title]
+
+    anim = FuncAnimation(fig, draw, frames=len(frames), blit=False, repeat=False)
+    return fig, anim
+
+
+def animate(
+    path: str | os.PathLike[str],
+    scenario: Scenario | None = None,
+    policy: Any = "aoi",
+    *,
+    seed: int = 0,
+    fps: int = 8,
+    max_frames: int | None = None,
+    dpi: int = 90,
+) -> Path:
+    """Simulate one traced run and write its animation to ``path`` (``.gif`` or ``.mp4``).
+
+    Parameters
+    ----------
+    path
+        Output file; ``.gif`` uses Pillow, ``.mp4`` needs ffmpeg on the PATH.
+    scenario, policy, seed
+        As for :func:`crnsim.simulate`.
+    fps
+        Frames (update periods) per second.
+    max_frames
+        Only the first update periods (default: all).
+    dpi
+        Resolution of the frames.
+
+    Raises
+    ------
+    ConfigError
+        For another suffix, an MP4 without ffmpeg, or ``fps`` < 1; checked before the run.
+    """
+    from crnsim.simulation import simulate
+
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4"):
+        raise ConfigError(f"animate: {out.name}: the file must end in .gif or .mp4")
+    if fps < 1:
+        raise ConfigError(f"animate: --fps must be at least 1, got {fps}")
+    if suffix == ".mp4" and not FFMpegWriter.isAvailable():
+        raise ConfigError("animate: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
+    result = simulate(scenario or Scenario(), policy, seed=seed, trace=True)
+    _, anim = animation_figure(result, max_frames=max_frames)
+    writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # The writers pick the format from the name, so the temporary file keeps the suffix.
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=f".tmp{suffix}", dir=out.parent)
+    os.close(fd)
+    try:
+        anim.save(tmp, writer=writer, dpi=dpi)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
