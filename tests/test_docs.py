@@ -54,6 +54,11 @@ def test_examples_run(path: Path, tmp_path: Path):
     res = subprocess.run(
         [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600
     )
+    import re as _re
+
+    missing = _re.search(r"ModuleNotFoundError: No module named '([\w.]+)'", res.stderr)
+    if res.returncode and missing and not missing.group(1).startswith("crnsim"):
+        pytest.skip(f"{path.name} needs {missing.group(1)!r}, an optional extra not installed")
     assert res.returncode == 0, f"{path.name}: an example fails as written:\n{res.stderr[-3000:]}"
     if skipped:
         pytest.skip(f"ran the rest; {', '.join(skipped)} need crnsim.policies.register (not yet)")

@@ -212,6 +212,9 @@ def animate(
     os.close(fd)
     try:
         anim.save(tmp, writer=writer, dpi=dpi)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)  # the user's umask, as every other output
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Hashable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -476,14 +475,10 @@ def facet_figure(
 
 
 def _atomic_savefig(fig: Figure, path: Path, fmt: str, dpi: int) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh, mpl.rc_context({"pdf.fonttype": 42, "ps.fonttype": 42}):
-            fig.savefig(fh, format=fmt, dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from crnsim.io import write_atomic  # one atomic write, with the umask's file mode
+
+    with mpl.rc_context({"pdf.fonttype": 42, "ps.fonttype": 42}):
+        write_atomic(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
 
 
 def save_figure(fig: Figure, out_dir: str | os.PathLike[str], stem: str) -> tuple[Path, Path]:
