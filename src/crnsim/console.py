@@ -26,6 +26,7 @@ from rich.text import Text
 
 #: The summary metrics: key, header, short name (stacked layout), format.
 METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
+    ("mean_gospa", "GOSPA (m)", "GOSPA", "{:.1f} m"),
     ("mean_error", "mean error (m)", "error", "{:.2f} m"),
     ("frac_under_5m", "tracks < 5 m", "tracks < 5 m", "{:.1%}"),
     ("mean_age", "mean age Δ", "age", "{:.2f}"),
