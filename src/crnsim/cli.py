@@ -415,6 +415,89 @@ def sweep(
     console.print(f"wrote {res['out']}")
 
 
+@app.command()
+def compare(
+    policy: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--policy",
+            help="A policy spec to compare (repeatable), e.g. ucb:c=2,reward=mean or "
+            "mymod:MyPolicy. Default: every built-in policy. aoi, the reference, is always in.",
+            show_default=False,
+        ),
+    ] = None,
+    scenario: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--scenario",
+            help="A scenario of the suite (repeatable): paper, tight, maneuvering, dense, "
+            "sparse, large, poor-sensors. Default: all of them.",
+            show_default=False,
+        ),
+    ] = None,
+    scenario_file: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--scenario-file",
+            help="Add a scenario from a TOML file of Scenario fields (repeatable); its name is "
+            "the file's 'name' key, else the file's stem.",
+            show_default=False,
+        ),
+    ] = None,
+    runs: Annotated[int, typer.Option(help="Runs per scenario and policy.")] = 50,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/compare"),
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+    ] = False,
+    workers: Workers = None,
+    backend: Backend = None,
+    scheduler: Scheduler = None,
+    quick: Annotated[
+        bool,
+        typer.Option(
+            "--quick", help="A first look: every scenario and policy, 5 runs of 500 CPIs."
+        ),
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
+    block_seconds: BlockSeconds = BLOCK_SECONDS,
+) -> None:
+    """Compare policies on the standard suite: a leaderboard with intervals and ranks."""
+    from crnsim.experiments.compare import run_compare
+    from crnsim.experiments.leaderboard import console_summary, quick_banner
+
+    def banner(grid: Any) -> None:
+        if quick:
+            console.print(quick_banner(grid.runs, grid.base.n_cpi), style="bold", highlight=False)
+
+    try:
+        res = run_compare(
+            out,
+            policies=policy or [],
+            scenarios=scenario or [],
+            scenario_files=scenario_file or [],
+            runs=runs,
+            seed=seed,
+            resume=resume,
+            workers=workers,
+            backend=backend,
+            scheduler=scheduler,
+            quick=quick,
+            block_seconds=block_seconds,
+            on_start=banner,
+        )
+    except ConfigError as exc:
+        fail(str(exc))
+    except KeyboardInterrupt:
+        interrupted(out)
+    console.print(console_summary(res["leaderboard"], res["grid"].runs))
+    console.print(
+        f"wrote {res['out']}: leaderboard.md, leaderboard.html, leaderboard.parquet, "
+        f"runs.parquet, a figure per metric ({len(res['runs'])} simulations, "
+        f"{res['wall_time']:.1f} s on {res['where']})",
+        highlight=False,
+    )
+
+
 def _terminate(signum: int, frame: object) -> None:
     """SIGTERM (and SIGHUP) as Ctrl-C: every cleanup of an interrupt runs (no .tmp left)."""
     raise KeyboardInterrupt
