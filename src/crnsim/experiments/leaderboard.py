@@ -173,8 +173,17 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
             r = g.loc[policy]
             mean, lo, hi = (scale * float(r[c]) for c in ("mean", "ci_low", "ci_high"))
             err = None if math.isnan(lo) else [[mean - lo], [hi - mean]]
+            bound = bool(notes.get(policy, ""))  # a bound, not a feasible policy: open marker
             ax.errorbar(
-                [mean], [y], xerr=err, fmt="o", color=colors[policy], ms=5, capsize=3, lw=1.5
+                [mean],
+                [y],
+                xerr=err,
+                fmt="o",
+                color=colors[policy],
+                mfc="white" if bound else colors[policy],
+                ms=5,
+                capsize=3,
+                lw=1.5,
             )
         if REFERENCE in g.index:
             ax.axvline(scale * float(g.loc[REFERENCE, "mean"]), color="0.6", ls="--", lw=0.8)
@@ -188,7 +197,7 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
     direction = "higher" if better == "higher" else "lower"
     title = (
         f"{name}: mean and 95% interval over {runs} runs per point; {direction} is better; "
-        f"dashed: {REFERENCE}"
+        f"dashed: {REFERENCE}; open: a bound, not a feasible policy"
     )
     if quick:
         title = "QUICK MODE (few, short runs): " + title
