@@ -119,6 +119,13 @@ def test_unknown_and_duplicate_scenarios(tmp_path: Path) -> None:
         select_scenarios(["tight"], [same])
 
 
+def test_quick_cannot_merge_two_scenarios(tmp_path: Path) -> None:
+    long = select_scenarios(["paper"], [small_file(tmp_path, "long", "n_cpi = 3000\n")])
+    suite_grid(long, ["aoi"], runs=2)
+    with pytest.raises(ConfigError, match="'long': the same as scenario 'paper' with --quick"):
+        suite_grid(long, ["aoi"], runs=2, quick=True)
+
+
 # --- the statistics, against a direct computation -------------------------------------------
 
 

@@ -207,6 +207,12 @@ def suite_grid(
         for point in points:
             if point.get("n_cpi", math.inf) > QUICK["n_cpi"]:
                 point.pop("n_cpi", None)
+    for i, point in enumerate(points):  # rows are told apart by their point's fields
+        if point in points[:i]:
+            other = scenarios[points.index(point)].name
+            raise ConfigError(
+                f"scenario {scenarios[i].name!r}: the same as scenario {other!r} with --quick"
+            )
     return Grid(base=base, points=points, policies=pols, runs=runs, seed=seed)
 
 
