@@ -14,10 +14,12 @@ the outputs (:mod:`crnsim.experiments.leaderboard`).
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import math
 import re
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -76,11 +78,25 @@ COMPARE_METRICS: dict[str, tuple[str, str]] = {
 #: The policy every other is compared with, run by run.
 REFERENCE = "aoi"
 
-#: Policies that are references rather than feasible policies, and what makes them so.
-POLICY_NOTES: dict[str, str] = {
-    "oracle": "uses ground truth",
-    "full": "polls all M nodes",
-}
+#: What makes a policy a bound rather than a feasible policy (see :func:`policy_notes`).
+GROUND_TRUTH_NOTE = "uses ground truth"
+FULL_NOTE = "polls all M nodes"
+
+
+def policy_notes(policies: Sequence[PolicyLike]) -> dict[str, str]:
+    """A note for each policy that is a bound, not a feasible policy, by label: one with
+    ``uses_ground_truth`` (``oracle``) or the ``full`` baseline (C = M)."""
+    from crnsim.policies import Full, resolve
+
+    notes = {}
+    for policy in policies:
+        obj = resolve(copy.deepcopy(policy) if not isinstance(policy, str | type) else policy)
+        if getattr(obj, "uses_ground_truth", False):
+            notes[label(policy)] = GROUND_TRUTH_NOTE
+        elif isinstance(obj, Full):
+            notes[label(policy)] = FULL_NOTE
+    return notes
+
 
 #: ``--quick``: at most this many runs of this many CPIs per (scenario, policy).
 QUICK = {"runs": 5, "n_cpi": 500}
@@ -254,6 +270,7 @@ def leaderboard(
     *,
     reference: str = REFERENCE,
     metrics: Sequence[str] = tuple(COMPARE_METRICS),
+    notes: Mapping[str, str] | None = None,
 ) -> pd.DataFrame:
     """One row per (scenario, policy, metric) of a runs table (LEADERBOARD_COLUMNS).
 
@@ -265,13 +282,19 @@ def leaderboard(
     and its paired 95% interval; ``diff_excludes_0`` whether that interval excludes 0.
     ``rank`` is 1 for the best mean of a (scenario, metric), lower being better except for
     ``better == "higher"`` (``frac_under_5m``); ties share the lower rank. ``note`` says
-    what makes a policy a reference bound rather than a feasible policy (POLICY_NOTES:
-    ``oracle`` uses ground truth, ``full`` polls every node); ``rank_feasible`` ranks the
+    what makes a policy a bound rather than a feasible policy (``notes`` by label, default
+    :func:`policy_notes` of the table's policies: ``oracle`` uses ground truth, ``full``
+    polls every node); ``rank_feasible`` ranks the
     policies without a note only (NA for the bounds), and ``best`` marks its rank 1.
     """
     missing = {"scenario", "policy", "run", *metrics} - set(runs.columns)
     if missing:
         raise ConfigError(f"runs table: missing column {sorted(missing)[0]!r}")
+    if notes is None:  # from the labels; one that no longer resolves gets no note
+        notes = {}
+        for name in dict.fromkeys(runs["policy"]):
+            with contextlib.suppress(ConfigError):
+                notes.update(policy_notes([str(name)]))
     rows = []
     for scenario, sg in runs.groupby("scenario", sort=False):
         if reference not in set(sg["policy"]):
@@ -299,7 +322,7 @@ def leaderboard(
                         "diff_low": dlo,
                         "diff_high": dhi,
                         "diff_excludes_0": bool(dlo > 0 or dhi < 0),  # NaN bounds: False
-                        "note": POLICY_NOTES.get(str(policy).split(":")[0].lower(), ""),
+                        "note": notes.get(str(policy), ""),
                     }
                 )
     table = pd.DataFrame(rows)
@@ -406,7 +429,7 @@ def run_compare(
     )
     wall = time.perf_counter() - t0
     runs_df = runs_table(table, grid, chosen)
-    board = leaderboard(runs_df)
+    board = leaderboard(runs_df, notes=policy_notes(grid.policies))
     total = len(runs_df)
     loaded = total - counter.simulations
     provenance = {
