@@ -409,7 +409,7 @@ def run_compare(
     if scheduler is not None:
         where = f"the Dask cluster at {scheduler}"
     elif backend == "dask":
-        where = f"{n_workers} Dask workers"
+        where = f"{n_workers} Dask worker{'s' if n_workers != 1 else ''}"
     else:
         where = f"{n_workers} worker{'s' if n_workers != 1 else ''}"
     if on_start is not None:
