@@ -415,6 +415,7 @@ def run_compare(
     if on_start is not None:
         on_start(grid)
     counter = Counter()
+    load0 = _load()
     t0 = time.perf_counter()
     table = run_grid(
         grid,
@@ -442,6 +443,7 @@ def run_compare(
         "workers": where,
         "wall_time": round(wall, 1),
         "simulations_per_second": round(counter.simulations / wall, 2) if wall > 0 else None,
+        "load_average": f"{load0} at the start, {_load()} at the end (1 minute)",
         "resumed": (
             f"yes: {loaded} of {total} simulations loaded from an earlier session"
             if resume and loaded
@@ -484,3 +486,13 @@ def _machine() -> str:
     from crnsim.reproduce import machine
 
     return machine()
+
+
+def _load() -> str:
+    """The 1-minute load average, or '?' where the OS does not tell."""
+    import os
+
+    try:
+        return f"{os.getloadavg()[0]:.1f}"
+    except (AttributeError, OSError):  # pragma: no cover - not Unix
+        return "?"

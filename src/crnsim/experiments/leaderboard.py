@@ -284,6 +284,7 @@ def _provenance_rows(provenance: Mapping[str, Any]) -> list[tuple[str, str]]:
         "workers": "ran on",
         "wall_time": "wall time (s), this session",
         "simulations_per_second": "simulations per second, this session",
+        "load_average": "load average",
         "resumed": "resumed",
         "quick": "quick mode",
         "date": "date",
