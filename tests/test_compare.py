@@ -241,7 +241,7 @@ def test_compare_writes_the_leaderboard_and_resumes_to_it(tmp_path: Path) -> Non
 
     # interrupted: a copy of the store with some tasks lost, resumed, gives the same board
     part = tmp_path / "b"
-    shutil.copytree(out / ".store", part / ".store")
+    shutil.copytree(out, part, ignore=shutil.ignore_patterns(".lock"))
     stored = sorted((part / ".store").glob("g*.parquet"))
     for path in stored[::2]:
         path.unlink()

@@ -460,6 +460,7 @@ def compare(
     ] = False,
     seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
     block_seconds: BlockSeconds = BLOCK_SECONDS,
+    force: Force = False,
 ) -> None:
     """Compare policies on the standard suite: a leaderboard with intervals and ranks."""
     from crnsim.experiments.compare import run_compare
@@ -483,6 +484,7 @@ def compare(
             scheduler=scheduler,
             quick=quick,
             block_seconds=block_seconds,
+            force=force,
             on_start=banner,
         )
     except ConfigError as exc:

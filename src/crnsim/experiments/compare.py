@@ -30,7 +30,13 @@ import pandas as pd
 
 from crnsim.errors import ConfigError
 from crnsim.experiments.grid import METRICS, Grid, PolicyLike, Task
-from crnsim.experiments.runner import BLOCK_SECONDS, default_workers, resolve_backend, run_grid
+from crnsim.experiments.runner import (
+    BLOCK_SECONDS,
+    default_workers,
+    grid_folder,
+    resolve_backend,
+    run_grid,
+)
 from crnsim.policies import available, label, lookup
 from crnsim.scenario import Scenario, read_toml
 
@@ -378,6 +384,7 @@ def run_compare(
     quick: bool = False,
     block_seconds: float = BLOCK_SECONDS,
     progress: bool = True,
+    force: bool = False,
     on_start: Callable[[Grid], None] | None = None,
 ) -> dict[str, Any]:
     """Run the suite and write the leaderboard into ``out``.
@@ -387,6 +394,8 @@ def run_compare(
     ``resume``, ``backend``, ``scheduler`` and ``block_seconds`` are those of
     :func:`crnsim.experiments.run_grid`. Everything is checked before any work: a bad
     scenario, file, policy or ``runs`` is a ConfigError and nothing is written.
+    ``force`` starts over in an ``out`` that holds results (as for ``crnsim sweep``); ``out``
+    is locked while the suite runs and the new files replace the old ones in one step.
     ``on_start(grid)`` is called once the input is checked, before the first simulation.
 
     Writes ``leaderboard.parquet``, ``runs.parquet``, ``leaderboard.md``,
@@ -417,53 +426,56 @@ def run_compare(
     counter = Counter()
     load0 = _load()
     t0 = time.perf_counter()
-    table = run_grid(
-        grid,
-        out=out,
-        workers=n_workers,
-        resume=resume,
-        backend=backend,
-        scheduler=scheduler,
-        block_seconds=block_seconds,
-        progress=progress,
-        on_result=counter,
-    )
-    wall = time.perf_counter() - t0
-    runs_df = runs_table(table, grid, chosen)
-    board = leaderboard(runs_df, notes=policy_notes(grid.policies))
-    total = len(runs_df)
-    loaded = total - counter.simulations
-    provenance = {
-        "version": _version(),
-        "root_seed": seed,
-        "runs": grid.runs,
-        "n_cpi": None,  # per scenario: see the definitions
-        "simulations": total,
-        "machine": _machine(),
-        "workers": where,
-        "wall_time": round(wall, 1),
-        "simulations_per_second": round(counter.simulations / wall, 2) if wall > 0 else None,
-        "load_average": f"{load0} at the start, {_load()} at the end (1 minute)",
-        "resumed": (
-            f"yes: {loaded} of {total} simulations loaded from an earlier session"
-            if resume and loaded
-            else "no"
-        ),
-        "quick": quick,
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-    }
-    provenance.pop("n_cpi")
-    files = write_leaderboard(
-        out,
-        board=board,
-        runs=runs_df,
-        scenarios=chosen,
-        grid=grid,
-        provenance=provenance,
-        quick=quick,
-    )
+    opts: dict[str, Any] = dict(workers=n_workers, backend=backend, scheduler=scheduler)
+    with grid_folder(
+        grid, out, resume=resume, force=force, block_seconds=block_seconds, **opts
+    ) as folder:
+        table = run_grid(
+            grid,
+            out=folder,
+            resume=resume,
+            block_seconds=block_seconds,
+            progress=progress,
+            on_result=counter,
+            **opts,
+        )
+        wall = time.perf_counter() - t0
+        runs_df = runs_table(table, grid, chosen)
+        board = leaderboard(runs_df, notes=policy_notes(grid.policies))
+        total = len(runs_df)
+        loaded = total - counter.simulations
+        provenance = {
+            "version": _version(),
+            "root_seed": seed,
+            "runs": grid.runs,
+            "n_cpi": None,  # per scenario: see the definitions
+            "simulations": total,
+            "machine": _machine(),
+            "workers": where,
+            "wall_time": round(wall, 1),
+            "simulations_per_second": round(counter.simulations / wall, 2) if wall > 0 else None,
+            "load_average": f"{load0} at the start, {_load()} at the end (1 minute)",
+            "resumed": (
+                f"yes: {loaded} of {total} simulations loaded from an earlier session"
+                if resume and loaded
+                else "no"
+            ),
+            "quick": quick,
+            "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        }
+        provenance.pop("n_cpi")
+        files = write_leaderboard(
+            folder.stage(),
+            board=board,
+            runs=runs_df,
+            scenarios=chosen,
+            grid=grid,
+            provenance=provenance,
+            quick=quick,
+        )
+    files = [folder.path / f.name for f in files]
     return {
-        "out": out,
+        "out": folder.path,
         "leaderboard": board,
         "runs": runs_df,
         "grid": grid,

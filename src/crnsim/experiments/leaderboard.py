@@ -25,7 +25,7 @@ from crnsim.experiments.compare import (
 )
 from crnsim.experiments.grid import Grid
 from crnsim.figures import save_figure
-from crnsim.io import staged_directory, write_atomic, write_parquet
+from crnsim.io import write_atomic, write_parquet
 
 TITLE = "crnsim compare: leaderboard"
 
@@ -432,26 +432,19 @@ def write_leaderboard(
     provenance: Mapping[str, Any],
     quick: bool,
 ) -> list[Path]:
-    """Write every output file into ``out`` (staged: they appear together or not at all)."""
-    names = []
-    with staged_directory(Path(out)) as stage:
-        write_parquet(board, stage / "leaderboard.parquet")
-        write_parquet(runs, stage / "runs.parquet")
-        figs = write_figures(board, stage, runs=grid.runs, quick=quick)
-        stems = [p.stem for p in figs if p.suffix == ".png"]
-        images = {p.stem: p.read_bytes() for p in figs if p.suffix == ".png"}
-        md = markdown(
-            board,
-            scenarios=scenarios,
-            grid=grid,
-            provenance=provenance,
-            figures=stems,
-            quick=quick,
-        )
-        page = html_page(
-            board, scenarios=scenarios, grid=grid, provenance=provenance, images=images, quick=quick
-        )
-        write_atomic(stage / "leaderboard.md", lambda tmp: tmp.write_text(md, encoding="utf-8"))
-        write_atomic(stage / "leaderboard.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
-        names = sorted(p.name for p in stage.iterdir())
-    return [Path(out) / n for n in names]
+    """Write every output file into ``out`` (a results folder's staging directory)."""
+    stage = Path(out)
+    write_parquet(board, stage / "leaderboard.parquet")
+    write_parquet(runs, stage / "runs.parquet")
+    figs = write_figures(board, stage, runs=grid.runs, quick=quick)
+    stems = [p.stem for p in figs if p.suffix == ".png"]
+    images = {p.stem: p.read_bytes() for p in figs if p.suffix == ".png"}
+    md = markdown(
+        board, scenarios=scenarios, grid=grid, provenance=provenance, figures=stems, quick=quick
+    )
+    page = html_page(
+        board, scenarios=scenarios, grid=grid, provenance=provenance, images=images, quick=quick
+    )
+    write_atomic(stage / "leaderboard.md", lambda tmp: tmp.write_text(md, encoding="utf-8"))
+    write_atomic(stage / "leaderboard.html", lambda tmp: tmp.write_text(page, encoding="utf-8"))
+    return sorted(p for p in stage.iterdir() if not p.name.startswith("."))
