@@ -257,7 +257,7 @@ def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> li
 def mean_interval(values: npt.ArrayLike) -> tuple[int, float, float, float]:
     """``(n, mean, low, high)``: the mean of the non-NaN values and its 95% Student-t
     interval, mean ± t(0.975, n − 1) · s / √n (NaN bounds for fewer than 2 values)."""
-    from scipy import stats  # deferred: scipy.stats is slow to import
+    from crnsim.tables import t975
 
     v = np.asarray(values, dtype=np.float64)
     v = v[~np.isnan(v)]
@@ -267,7 +267,7 @@ def mean_interval(values: npt.ArrayLike) -> tuple[int, float, float, float]:
     mean = float(v.mean())
     if n < 2:
         return n, mean, math.nan, math.nan
-    half = float(stats.t.ppf(0.975, n - 1)) * float(v.std(ddof=1)) / math.sqrt(n)
+    half = t975(n) * float(v.std(ddof=1)) / math.sqrt(n)
     return n, mean, mean - half, mean + half
 
 
@@ -495,7 +495,7 @@ def _version() -> str:
 
 
 def _machine() -> str:
-    from crnsim.reproduce import machine
+    from crnsim.tables import machine
 
     return machine()
 

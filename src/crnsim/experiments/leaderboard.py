@@ -24,8 +24,8 @@ from crnsim.experiments.compare import (
     SuiteScenario,
 )
 from crnsim.experiments.grid import Grid
-from crnsim.figures import save_figure
 from crnsim.io import write_atomic, write_parquet
+from crnsim.plots import save_figure
 
 TITLE = "crnsim compare: leaderboard"
 
