@@ -138,9 +138,13 @@ def test_two_sweeps_into_one_folder_never_mix(tmp_path):
     for extra in ([], ["--resume"]):  # (--force under the lock: test_reliability.py)
         res = subprocess.run([*second, *extra], capture_output=True, text=True)
         assert res.returncode == 2, res.stderr  # refused, whether or not the first one ended
-        if proc.poll() is None:  # the first sweep still runs: the lock refused it
-            assert "in use by another crnsim command" in res.stderr
-            during += 1
+        # While the first sweep holds the folder, the lock refuses; once it has released it
+        # (it may still be exiting), the finished results of another grid refuse.
+        locked = "in use by another crnsim command" in res.stderr
+        assert locked or "holds the results" in res.stderr or "different grid" in res.stderr, (
+            res.stderr
+        )
+        during += locked
     assert during  # at least one attempt came while the first sweep ran
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
