@@ -62,7 +62,7 @@ def test_tables_have_the_contracted_columns():
         "selected",
     ):
         assert col in r.periods
-    assert list(r.errors.columns) == ["t", "track_id", "error", "age"]
+    assert list(r.errors.columns) == ["t", "track_id", "error", "age", "x", "y"]
     assert list(r.peaks.columns) == ["t", "track_id", "peak_age"]
     assert list(r.trace["truth"].columns) == ["cpi", "target_id", "x", "y", "vx", "vy"]
     assert list(r.trace["measurements"].columns) == [

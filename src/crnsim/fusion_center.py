@@ -129,9 +129,13 @@ def gather(
     visibility: Any,
     variances: FloatArray,
     track_variance: FloatArray,
+    predicted: bool = True,
 ) -> None:  # pragma: no cover - compiled
     """What a policy sees: ages (J,), visibility (M, J), variances (M, J) and the FC's own
-    position variance s_j predicted to CPI ``cpi`` (J,), of the active tracks, ascending."""
+    position variance s_j predicted to CPI ``cpi`` (J,), of the active tracks, ascending.
+
+    ``predicted=False`` skips s_j (left as is), for a compiled policy that does not read it.
+    """
     dt, qpp, qpv, qvv = prm[P_DT], prm[P_QPP], prm[P_QPV], prm[P_QVV]
     scratch = np.empty((1, 3))
     state = np.zeros((1, 4))
@@ -141,6 +145,8 @@ def gather(
         for k in range(visibility.shape[0]):
             visibility[k, jj] = fc.visibility[j, k]
             variances[k, jj] = fc.variances[j, k]
+        if not predicted:
+            continue
         for c in range(3):
             scratch[0, c] = fc.cov[j, c]
         for _ in range(cpi - fc.cov_cpi[j]):

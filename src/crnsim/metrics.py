@@ -152,9 +152,11 @@ def build_tables(
             "available": _row_lists(raw.available),
         }
     )
+    pos = raw.track_pos[live]
     errors = pd.DataFrame(
-        {"t": t[lperiod], "track_id": lid.astype(np.int64), "error": err, "age": age[live]}
-    )
+        {"t": t[lperiod], "track_id": lid.astype(np.int64), "error": err, "age": age[live],
+         "x": pos[:, 0], "y": pos[:, 1]}
+    )  # fmt: skip
     peaks = pd.DataFrame(
         {"t": t[raw.peak_period], "track_id": raw.peak_id.astype(np.int64),
          "peak_age": raw.peak_age}

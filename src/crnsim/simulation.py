@@ -56,7 +56,7 @@ class RunResult:
         ``available`` (lists of node indices).
     errors : DataFrame
         One row per (update period, FC track whose target is alive): ``t``, ``track_id``,
-        ``error`` (m), ``age``.
+        ``error`` (m), ``age``, and the FC's position estimate ``x``, ``y`` (m).
     peaks : DataFrame
         One row per age reset: ``t``, ``track_id``, ``peak_age`` (the age just before).
     nodes : DataFrame

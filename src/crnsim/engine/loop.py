@@ -190,7 +190,7 @@ def _select(
         vis = np.empty((m, n_act), dtype=np.int8)
         var = np.empty((m, n_act))
         s_j = np.empty(n_act)
-        fcm.gather(fc, prm, cpi, ages, vis, var, s_j)
+        fcm.gather(fc, prm, cpi, ages, vis, var, s_j, False)
         w = np.empty((m, n_act))
         nw = np.empty(m)
         aoi.weights_into(
