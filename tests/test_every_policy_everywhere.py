@@ -20,7 +20,8 @@ def test_the_registry_lists_every_policy_of_extensions_md():
 def test_every_policy_runs_from_the_command_line(name):
     res = CliRunner().invoke(app, ["run", "--policy", name, "--n-cpi", "200", "--seed", "1"])
     assert res.exit_code == 0, res.output
-    assert "GOSPA" in res.output and "mean error" in res.output
+    words = res.output.split()  # headers may wrap over lines at 80 columns
+    assert "GOSPA" in words and "error" in words and "missed" in words
 
 
 def test_every_policy_runs_in_one_sweep_file(tmp_path):
