@@ -155,6 +155,18 @@ def gather(
 
 
 @njit
+def gathered(fc: Any, prm: FloatArray, cpi: int, n_nodes: int, predicted: bool) -> Any:
+    """:func:`gather` into fresh arrays: (ages, visibility, variances, track_variance)."""
+    n_act = fc.counters[0]
+    ages = np.empty(n_act)
+    vis = np.empty((n_nodes, n_act), dtype=np.int8)
+    var = np.empty((n_nodes, n_act))
+    s_j = np.empty(n_act)
+    gather(fc, prm, cpi, ages, vis, var, s_j, predicted)
+    return ages, vis, var, s_j
+
+
+@njit
 def check_selection(selected: IntArray, n_nodes: int, chosen: BoolArray) -> int:
     """0 if ``selected`` is distinct nodes in [0, M); 1 if out of range, 2 if repeated."""
     for k in range(n_nodes):

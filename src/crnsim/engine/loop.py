@@ -184,14 +184,9 @@ def _select(
         return n_sel
     sel = sel[:n_sel]
     if pk.code == Code.AOI:
-        n_act = fc.counters[0]
         m = available.shape[0]
-        ages = np.empty(n_act)
-        vis = np.empty((m, n_act), dtype=np.int8)
-        var = np.empty((m, n_act))
-        s_j = np.empty(n_act)
-        fcm.gather(fc, prm, cpi, ages, vis, var, s_j, False)
-        w = np.empty((m, n_act))
+        ages, vis, var, _ = fcm.gathered(fc, prm, cpi, m, False)
+        w = np.empty((m, ages.shape[0]))
         nw = np.empty(m)
         aoi.weights_into(
             available,
@@ -210,13 +205,7 @@ def _select(
         )
         aoi.solve_into(pk.method, w, sel.shape[0], nw, sel)
     elif pk.code == Code.INFO_GAIN:
-        n_act = fc.counters[0]
-        m = available.shape[0]
-        ages = np.empty(n_act)
-        vis = np.empty((m, n_act), dtype=np.int8)
-        var = np.empty((m, n_act))
-        s_j = np.empty(n_act)
-        fcm.gather(fc, prm, cpi, ages, vis, var, s_j)
+        _, vis, var, s_j = fcm.gathered(fc, prm, cpi, available.shape[0], True)
         info_gain.select_into(available, vis, var, s_j, pk.fparams[0], pk.fparams[4], sel)
     elif pk.code == Code.UCB:
         ucb.select_into(available, pk.counts, pk.means, t, pk.fparams[4], sel)
@@ -302,12 +291,7 @@ def python_periods(
             return
         i = first_period + p
         fcm.poll(fc, sn.last_event[p], sn.cpis[p], flag_hold, rec.available[i])
-        n_act = fc.counters[0]
-        ages = np.empty(n_act)
-        vis = np.empty((m, n_act), dtype=np.int8)
-        var = np.empty((m, n_act))
-        s_j = np.empty(n_act)
-        fcm.gather(fc, prm, sn.cpis[p], ages, vis, var, s_j)
+        ages, vis, var, s_j = fcm.gathered(fc, prm, sn.cpis[p], m, True)
         status[CURRENT] = p
         yield ages, vis, var, s_j
         problem = fcm.check_selection(sel, m, fc.chosen)
