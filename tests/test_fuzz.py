@@ -6,14 +6,14 @@ import json
 import math
 import os
 
-import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import crnsim
 from crnsim import ConfigError, Scenario
 from crnsim.cli import app
+from crnsim.experiments import load_sweep
 from crnsim.limits import estimate_bytes
 
 runner = CliRunner()
@@ -59,6 +59,7 @@ def toml_value(v):
 
 def one_line_error(res):
     assert "Traceback" not in res.output, res.output
+    assert "Warning" not in res.output, res.output  # a run prints its table, no noise
     if res.exit_code == 0:
         return False
     assert res.exit_code == 2, (res.exit_code, res.output, res.exception)
@@ -106,17 +107,48 @@ def test_the_command_line_runs_a_random_config_or_says_why(tmp_path_factory, fie
 
 grid_lists = st.lists(small_values, min_size=0, max_size=3)
 
+#: The most simulations, and the most memory per run, of a sweep this test runs to the end.
+MAX_FUZZ_SIMULATIONS = 24
+MAX_FUZZ_BYTES = 64 * 2**20
 
-@pytest.mark.skip(
-    reason="some generated grids run for many minutes (seen in fresh clones, 15 Dec 2026): "
-    "to be bounded before this test runs in CI again; see the closing note of issue 13"
+
+def too_long_to_run(sweep):
+    """True for a sweep file that is valid but too long for a unit test: more than
+    MAX_FUZZ_SIMULATIONS runs, or a run of more than MAX_FUZZ_BYTES or 200 CPIs. Any file
+    the loader refuses is run (the command line must refuse it in one line)."""
+    try:
+        grid = load_sweep(sweep)
+        grid.validate()
+        scenarios = [grid.scenario(i) for i in range(len(grid.points))]
+    except ConfigError:
+        return False
+    return grid.n_simulations > MAX_FUZZ_SIMULATIONS or any(
+        sc.n_cpi > 200 or estimate_bytes(sc) > MAX_FUZZ_BYTES for sc in scenarios
+    )
+
+
+#: Sweeps the loader accepts (so that the test also runs some to the end), and attacks.
+valid_grids = st.dictionaries(
+    st.sampled_from(["capacity", "mean_targets", "n_nodes"]),
+    st.lists(st.integers(1, 5), min_size=1, max_size=2, unique=True),
+    min_size=1,
+    max_size=2,
 )
+valid_policies = st.lists(
+    st.sampled_from(["aoi", "random", "ucb:c=2", "aoi:coverage"]),
+    min_size=1,
+    max_size=2,
+    unique=True,
+)
+
+
 @FUZZ
 @given(
-    st.dictionaries(st.sampled_from(FIELDS), grid_lists, max_size=2),
-    st.one_of(st.integers(-2, 2), values),
+    st.one_of(valid_grids, st.dictionaries(st.sampled_from(FIELDS), grid_lists, max_size=2)),
+    st.one_of(st.integers(1, 2), st.integers(-2, 2), values),
     st.one_of(st.integers(0, 3), values),
     st.one_of(
+        valid_policies,
         st.lists(st.sampled_from(["aoi", "random", "ucb", "nope", "aoi:coverage", ""]), max_size=2),
         values,
     ),
@@ -135,15 +167,16 @@ def test_the_command_line_runs_a_random_grid_or_says_why(
     sweep = tmp / "s.toml"
     sweep.write_text("\n".join(body) + "\n")
     out = tmp / "o"
-    if isinstance(grid.get("n_cpi"), list) and any(
-        isinstance(v, int) and not isinstance(v, bool) and v > 200 for v in grid["n_cpi"]
-    ):
-        return  # a valid but long sweep: not for a unit test
+    if too_long_to_run(sweep):
+        event("valid but too long to run here")
+        return  # a valid but long sweep (up to 100,000 runs are allowed): not for a unit test
     res = runner.invoke(app, ["sweep", str(sweep), "--out", str(out), "--workers", "1"])
     if one_line_error(res):
+        event("refused in one line")
         assert not out.exists()
         assert sorted(os.listdir(tmp)) == ["s.toml"]
     else:
+        event("ran")
         assert (out / "runs.parquet").is_file()
 
 

@@ -52,6 +52,22 @@ def test_mean_ci_by_hand():
     np.testing.assert_allclose(mean - lo, hi - mean)
 
 
+def test_mean_ci_of_one_value_or_none_is_quiet():
+    # One run: the interval is the mean itself; no runs: NaN. Neither warns (a sweep with
+    # runs = 1 printed numpy's "Degrees of freedom <= 0" to the user).
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mean, lo, hi = mean_ci(np.array([[1.0, np.nan, 4.0], [np.nan, np.nan, 6.0]]))
+    np.testing.assert_allclose(mean[[0, 2]], [1.0, 5.0])
+    np.testing.assert_allclose(lo[0], 1.0)
+    np.testing.assert_allclose(hi[0], 1.0)
+    assert np.isnan(mean[1]) and np.isnan(lo[1]) and np.isnan(hi[1])
+    # Two values 4, 6: sd √2, half-width t(0.975, 1) · √2/√2 = 12.706.
+    np.testing.assert_allclose(hi[2] - mean[2], 12.7062, atol=1e-4)
+
+
 def test_turn_claim_verdict_follows_the_data():
     from crnsim.paper.claims import evaluate_claims
 
