@@ -93,6 +93,48 @@ def test_the_first_tasks_are_timed_and_the_rest_go_in_blocks():
     pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
 
 
+def test_tasks_are_made_lazily_and_index_like_a_list():
+    grid = small_grid(runs=3)
+    tasks = make_tasks(grid)
+    listed = list(tasks)
+    assert len(tasks) == len(listed) == 3 * len(tasks.groups)
+    assert [tasks[k] for k in range(len(tasks))] == listed == tasks
+    assert tasks[-1] == listed[-1] and tasks[1:4] == listed[1:4]
+    assert [t.run for t in listed] == sorted(t.run for t in listed)  # run-major
+    assert {t.seed for t in listed if t.run == 2} == {run_seed(grid.seed, 2)}
+    with pytest.raises(IndexError):
+        tasks[len(tasks)]
+    # Ten million runs cost the groups, not ten million tasks.
+    big = make_tasks(small_grid(runs=10_000_000))
+    assert len(big) == 10_000_000 * len(big.groups)
+    assert big[len(big) - 1].run == 9_999_999
+
+
+class InFlightPool(ThreadPoolExecutor):
+    """Counts the blocks sent but not finished, at their most."""
+
+    def __init__(self, n):
+        super().__init__(n)
+        self.waiting = self.most = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.waiting += 1
+        self.most = max(self.most, self.waiting)
+        fut = super().submit(fn, *args, **kwargs)
+        fut.add_done_callback(lambda _: setattr(self, "waiting", self.waiting - 1))
+        return fut
+
+
+def test_blocks_go_out_as_others_come_back():
+    from crnsim.experiments.runner import AHEAD_PER_WORKER
+
+    grid = small_grid(runs=12)
+    with InFlightPool(2) as pool:
+        got = run_grid(grid, executor=pool, workers=2, block_tasks=1, progress=False)
+    assert pool.most <= AHEAD_PER_WORKER * 2 < len(make_tasks(grid))
+    pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
+
+
 def test_block_sizes_do_not_change_results():
     serial = run_grid(small_grid(), workers=1, progress=False)
     for size in (1, 2, 5):

@@ -15,9 +15,10 @@ import hashlib
 import itertools
 import json
 import pickle
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -253,19 +254,75 @@ class Task:
         return f"g{self.group:03d}-r{self.run:06d}"
 
 
-def make_tasks(grid: Grid) -> list[Task]:
-    """Tasks of a grid: combos grouped by their network (fields other than FC_FIELDS)."""
+class Tasks(Sequence[Task]):
+    """The tasks of a grid, made when asked for: run-major, network by network.
+
+    Task ``k`` is run ``k // n_groups`` of network group ``k % n_groups``. Only the groups
+    are held (one per network, however many runs), so a grid of ten million runs costs
+    its groups' memory, not ten million tasks'. Indexing, slicing, ``len`` and iteration
+    work as for a list; two Tasks of equal content compare equal, also to a list.
+    """
+
+    def __init__(
+        self,
+        groups: Sequence[tuple[tuple[int, dict[str, Any], str, PolicyLike], ...]],
+        *,
+        runs: int,
+        seed: int,
+        base: dict[str, Any],
+    ) -> None:
+        self.groups = tuple(groups)
+        self.runs = runs
+        self.seed = seed
+        self.base = base
+
+    def __len__(self) -> int:
+        return self.runs * len(self.groups)
+
+    @overload
+    def __getitem__(self, k: int) -> Task: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> list[Task]: ...
+
+    def __getitem__(self, k: int | slice) -> Task | list[Task]:
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        n = len(self)
+        if isinstance(k, bool) or not isinstance(k, int | np.integer):
+            raise TypeError(f"task indices must be integers or slices, not {type(k).__name__}")
+        if not -n <= k < n:
+            raise IndexError(f"task {k} of {n}")
+        run, group = divmod(int(k) % n, len(self.groups))
+        return Task(group, run, run_seed(self.seed, run), self.base, self.groups[group])
+
+    def __iter__(self) -> Iterator[Task]:
+        for run in range(self.runs):
+            seed = run_seed(self.seed, run)
+            for group, members in enumerate(self.groups):
+                yield Task(group, run, seed, self.base, members)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Sequence) or len(other) != len(self):
+            return False
+        return all(a == b for a, b in zip(self, other, strict=True))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"Tasks({len(self)} tasks: {self.runs} runs × {len(self.groups)} networks)"
+
+
+def make_tasks(grid: Grid) -> Tasks:
+    """Tasks of a grid, made lazily: combos grouped by their network (fields other than
+    FC_FIELDS), one task per (network, run)."""
     groups: dict[str, list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
     for i, policy in grid.combos():
         sc = grid.scenario(i).model_dump()
         key = json.dumps({k: v for k, v in sc.items() if k not in FC_FIELDS}, sort_keys=True)
         groups.setdefault(key, []).append((i, grid.points[i], label(policy), policy))
-    base = grid.base.model_dump()
-    return [
-        Task(g, r, run_seed(grid.seed, r), base, tuple(members))
-        for r in range(grid.runs)
-        for g, members in enumerate(groups.values())
-    ]
+    members = [tuple(m) for m in groups.values()]
+    return Tasks(members, runs=grid.runs, seed=grid.seed, base=grid.base.model_dump())
 
 
 SWEEP_KEYS = {"runs", "seed", "policies", "scenario", "grid"}

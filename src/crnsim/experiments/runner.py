@@ -14,6 +14,7 @@ or the order in which blocks finish: a task's table depends on the task only, an
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import os
 import signal
@@ -407,15 +408,13 @@ def run_grid(
         if isinstance(folder, ResultsFolder):
             store = Store(folder.path, grid.fingerprint(), resume)
         results: dict[str, pd.DataFrame] = {}
-        todo = []
-        for task in tasks:
-            stored = store.load(task) if store is not None and store.done(task) else None
-            if stored is not None:
-                results[task.name] = stored
-            else:
-                todo.append(task)
-        bar = stack.enter_context(Progress(sum(len(t.members) for t in tasks), enabled=progress))
-        bar.advance(sum(len(t.members) for t in tasks if t.name in results))
+        if store is not None and resume:
+            for task in tasks:
+                stored = store.load(task) if store.done(task) else None
+                if stored is not None:
+                    results[task.name] = stored
+        bar = stack.enter_context(Progress(grid.n_simulations, enabled=progress))
+        bar.advance(sum(len(t.members) for t in tasks if t.name in results) if results else 0)
 
         def finished(task: Task, table: pd.DataFrame) -> None:
             if task.name in results:  # a block that ran twice: the first copy counts
@@ -427,20 +426,22 @@ def run_grid(
                 on_result(task, table)
             bar.advance(len(task.members))
 
-        if pool is None and (n_workers == 1 or len(todo) <= 1):
-            for task in todo:
+        n_todo = len(tasks) - len(results)
+        if pool is None and (n_workers == 1 or n_todo <= 1):
+            for task in unfinished(tasks, results):
                 finished(task, run_task(task))
-        elif todo and pool is not None:
+        elif n_todo and pool is not None:
             run_blocks(
                 pool,
-                todo,
+                unfinished(tasks, results),
                 finished,
+                n_tasks=n_todo,
                 n_workers=n_workers,
                 block_seconds=block_seconds,
                 block_tasks=block_tasks,
             )
-        elif todo:
-            run_local(todo, finished, results, n_workers, block_seconds, block_tasks)
+        elif n_todo:
+            run_local(tasks, finished, results, n_workers, block_seconds, block_tasks)
     return assemble(grid, tasks, results)
 
 
@@ -472,27 +473,33 @@ def grid_folder(
         yield folder
 
 
+def unfinished(tasks: Iterable[Task], results: dict[str, pd.DataFrame]) -> Iterator[Task]:
+    """The tasks without a table in ``results`` yet, in order, made as they are taken."""
+    return (t for t in tasks if t.name not in results)
+
+
 def run_local(
-    todo: Sequence[Task],
+    tasks: Sequence[Task],
     finished: Callable[[Task, pd.DataFrame], None],
     results: dict[str, pd.DataFrame],
     n_workers: int,
     block_seconds: float,
     block_tasks: int | None,
 ) -> None:
-    """Run ``todo`` on a local pool; if a worker dies, run what is left on a fresh pool.
+    """Run the tasks not in ``results`` on a local pool; if a worker dies, run what is left
+    on a fresh pool.
 
     A dead worker breaks a ProcessPoolExecutor (every pending block fails with
     BrokenProcessPool); the tasks not finished are sent again to a new pool, at most
     POOL_RETRIES times. ``finished`` takes each task once, so nothing is lost or doubled.
     """
     for attempt in range(POOL_RETRIES + 1):
-        left = [t for t in todo if t.name not in results]
-        if not left:
+        n_left = len(tasks) - len(results)
+        if not n_left:
             return
         if attempt:
             note(
-                f"a worker process died; running the {len(left)} unfinished tasks on a fresh "
+                f"a worker process died; running the {n_left} unfinished tasks on a fresh "
                 f"pool (retry {attempt} of {POOL_RETRIES})"
             )
         pool = local_pool(n_workers)
@@ -500,8 +507,9 @@ def run_local(
         try:
             run_blocks(
                 pool,
-                left,
+                unfinished(tasks, results),
                 finished,
+                n_tasks=n_left,
                 n_workers=n_workers,
                 block_seconds=block_seconds,
                 block_tasks=block_tasks,
@@ -511,19 +519,24 @@ def run_local(
             continue
         finally:
             close_pool(pool, kill=broken)
-    left = [t for t in todo if t.name not in results]
-    if left:
+    if len(tasks) > len(results):
         raise ConfigError(
             f"worker processes died {POOL_RETRIES + 1} times (out of memory?); the finished "
             "runs are kept: run the same command with --resume to continue"
         )
 
 
+#: Blocks sent ahead per worker: enough that no worker waits for its next block, few enough
+#: that a grid of millions of tasks holds only these in memory (tasks are made as sent).
+AHEAD_PER_WORKER = 2
+
+
 def run_blocks(
     pool: Executor,
-    tasks: Sequence[Task],
+    tasks: Iterable[Task],
     finished: Callable[[Task, pd.DataFrame], None],
     *,
+    n_tasks: int | None = None,
     n_workers: int,
     block_seconds: float = BLOCK_SECONDS,
     block_tasks: int | None = None,
@@ -532,28 +545,38 @@ def run_blocks(
 
     Without ``block_tasks``, each worker first gets one block of PROBE_TASKS tasks, timed task
     by task where it runs; when the first of these is back, the rest go out in blocks of
-    :func:`block_size` tasks, sized from its last task's duration. ``finished`` is called in
+    :func:`block_size` tasks, sized from its last task's duration. At most AHEAD_PER_WORKER
+    blocks per worker wait or run at a time; the next is taken from ``tasks`` (an iterator
+    is fine: give its length as ``n_tasks``) as one comes back. ``finished`` is called in
     this process, in completion order.
     On an error or an interrupt, blocks not yet started are cancelled.
     """
-    queue = list(tasks)
+    source = iter(tasks)
+    left = len(tasks) if n_tasks is None else n_tasks  # type: ignore[arg-type]
     pending: dict[Future[Any], tuple[Task, ...]] = {}
     timed: set[Future[Any]] = set()
+    size = block_tasks
 
-    def submit(size: int) -> None:
-        nonlocal queue
-        for block in make_blocks(queue, size):
-            pending[pool.submit(run_block, block)] = block
-        queue = []
+    def send(n: int, *, probe: bool = False) -> bool:
+        nonlocal left
+        block = tuple(itertools.islice(source, n))
+        if not block:
+            return False
+        left -= len(block)
+        fut = pool.submit(_timed_block if probe else run_block, block)
+        pending[fut] = block
+        if probe:
+            timed.add(fut)
+        return True
 
-    if block_tasks is None:
-        for block in make_blocks(queue[: PROBE_TASKS * n_workers], PROBE_TASKS):
-            probe = pool.submit(_timed_block, block)
-            pending[probe] = block
-            timed.add(probe)
-        queue = queue[PROBE_TASKS * n_workers :]
-    else:
-        submit(block_tasks)
+    def top_up() -> None:
+        while size is not None and len(pending) < AHEAD_PER_WORKER * n_workers and send(size):
+            pass
+
+    if size is None:
+        for _ in range(n_workers):
+            send(PROBE_TASKS, probe=True)
+    top_up()
     try:
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -561,19 +584,18 @@ def run_blocks(
                 block = pending.pop(fut)
                 if fut in timed:
                     tables, seconds = fut.result()
-                    if queue:
-                        submit(
-                            block_size(
-                                seconds[-1],
-                                n_tasks=len(queue),
-                                n_workers=n_workers,
-                                block_seconds=block_seconds,
-                            )
+                    if size is None:
+                        size = block_size(
+                            seconds[-1],
+                            n_tasks=left,
+                            n_workers=n_workers,
+                            block_seconds=block_seconds,
                         )
                 else:
                     tables = fut.result()
                 for task, table in zip(block, tables, strict=True):
                     finished(task, table)
+            top_up()
     finally:
         for fut in pending:
             fut.cancel()
