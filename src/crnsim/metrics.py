@@ -7,6 +7,7 @@ all age resets of all tracks (Eq. PAoI).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from crnsim.engine.jit import njit
 from crnsim.gospa import gospa_per_period
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory
@@ -94,6 +96,48 @@ def _row_lists(mask: BoolArray) -> list[list[int]]:
     return [flat[bounds[i] : bounds[i + 1]] for i in range(mask.shape[0])]
 
 
+@njit
+def _track_errors(
+    period_cpi: IntArray,
+    period: IntArray,
+    ids: IntArray,
+    track_pos: FloatArray,
+    age: FloatArray,
+    first: IntArray,
+    last: IntArray,
+    rows_start: IntArray,
+    position: FloatArray,
+    threshold: float,
+    live: BoolArray,
+    err: FloatArray,
+    sums: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """For each recorded (period, track) row: whether its target is live then, and the
+    position error if so; per period, in ``sums``: the tracks, the live ones, the sum of the
+    ages, the sum of the errors and the live ones with an error under ``threshold``.
+
+    The sums run in row order, as ``np.bincount`` adds its weights.
+    """
+    for r in range(ids.shape[0]):
+        u = period[r]
+        j = ids[r]
+        cpi = period_cpi[u]
+        sums[u, 0] += 1.0
+        sums[u, 2] += age[r]
+        live[r] = first[j] <= cpi and cpi <= last[j]
+        if not live[r]:
+            continue
+        row = rows_start[j] + (cpi - first[j])
+        dx = track_pos[r, 0] - position[row, 0]
+        dy = track_pos[r, 1] - position[row, 1]
+        e = math.sqrt(dx * dx + dy * dy)
+        err[r] = e
+        sums[u, 1] += 1.0
+        sums[u, 3] += e
+        if e < threshold:
+            sums[u, 4] += 1.0
+
+
 def build_tables(
     raw: RawRecord, truth: TargetHistory, scenario: Scenario | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -101,21 +145,20 @@ def build_tables(
     scenario's cut-off and order; the defaults without one)."""
     u, m = raw.available.shape
     t = np.arange(1, u + 1)
-    ids, period = raw.track_id, raw.track_period
-    cpi = raw.cpi[period]
-    live = truth.alive_at(ids, cpi)
-    lid, lperiod = ids[live], period[live]
-    diff = raw.track_pos[live] - truth.position[truth.rows_at(lid, cpi[live])]
-    err = np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1])
-    age = raw.track_age
-
-    n_tracks = np.bincount(period, minlength=u)
-    n_live = np.bincount(lperiod, minlength=u)
+    ids, period, age = raw.track_id, raw.track_period, raw.track_age
+    live = np.empty(ids.shape[0], dtype=np.bool_)
+    err = np.empty(ids.shape[0])
+    sums = np.zeros((u, 5))  # per period: tracks, live ones, Σ age, Σ error, live under 5 m
+    _track_errors(
+        raw.cpi, period, ids, raw.track_pos, age, truth.first, truth.last, truth.rows_start,
+        truth.position, SUMMARY_THRESHOLD, live, err, sums,
+    )  # fmt: skip
+    lid, lperiod, err = ids[live], period[live], err[live]
+    n_tracks, n_live = sums[:, 0].astype(np.int64), sums[:, 1].astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
-        mean_age = np.bincount(period, weights=age, minlength=u) / n_tracks
-        mean_error = np.bincount(lperiod, weights=err, minlength=u) / n_live
-        under = np.bincount(lperiod, weights=(err < SUMMARY_THRESHOLD).astype(float), minlength=u)
-        frac_under = under / n_live
+        mean_age = sums[:, 2] / n_tracks
+        mean_error = sums[:, 3] / n_live
+        frac_under = sums[:, 4] / n_live
     sc = scenario if scenario is not None else Scenario()
     load = raw.counts[:, 4] if raw.counts.shape[1] > 4 else np.full(u, raw.selected.shape[1])
     g = np.zeros((u, 4))

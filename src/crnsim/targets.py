@@ -1,9 +1,10 @@
 """Ground truth: births, motion, turns and retirements of targets, for a whole run at once.
 
-Targets do not react to the radar network, so their history is generated in one vectorized
-pass, with no loop over CPIs or targets. The per-CPI laws are those of MODEL.md: in each CPI
-every live target (1) moves, (2) with probability p_t draws a new velocity, (3) with
-probability p_r retires; then Poisson(p_s) targets are born.
+Targets do not react to the radar network, so their history is generated for the whole run
+at once: the random draws vectorized, the motion in one compiled pass over the rows. The
+per-CPI laws are those of MODEL.md: in each CPI every live target (1) moves, (2) with
+probability p_t draws a new velocity, (3) with probability p_r retires; then Poisson(p_s)
+targets are born.
 
 Storage is target-major: the rows of target j, one per CPI in which it is live, are
 ``rows_start[j] … rows_start[j] + n_rows[j] − 1``, for CPIs ``first[j] … last[j]``.
@@ -17,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from crnsim.engine.jit import njit
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -146,30 +148,17 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     n_rows = np.maximum(last - first + 1, 0)
     rows_start = (np.cumsum(n_rows) - n_rows).astype(np.intp)
     total = int(n_rows.sum())
-    target = np.repeat(np.arange(n, dtype=np.intp), n_rows)
-    cpi = np.arange(total, dtype=np.intp) - np.repeat(rows_start, n_rows) + first[target]
-    is_first = np.zeros(total, dtype=bool)
-    is_first[rows_start[n_rows > 0]] = True
     # A turn in CPI c changes the velocity from c on; a target born in c does not turn in c.
     turn = rng.random(total) < sc.turn_prob
-    turn &= ~(is_first & (born[target] >= 0))
-    new_vel = _draw_velocity(rng, int(turn.sum()), sc)
-    starts_segment = is_first | turn
-    segment = np.cumsum(starts_segment) - 1
-    seg_rows = np.flatnonzero(starts_segment)
-    seg_vel = start_vel[target[seg_rows]]
-    seg_vel[turn[seg_rows]] = new_vel
-    velocity = seg_vel[segment]
-
-    # Positions: the first row holds the birth position (or the initial one moved once);
-    # every later row adds the velocity of the row before.
-    step = np.empty((total, 2))
-    step[1:] = velocity[:-1] * sc.dt
-    init_moved = start_pos + np.where((born < 0)[:, None], start_vel * sc.dt, 0.0)
-    step[is_first] = init_moved[target[is_first]]
-    position = _segmented_cumsum(step, rows_start[n_rows > 0], total)
+    turn[rows_start[(born >= 0) & (n_rows > 0)]] = False
+    new_vel = _draw_velocity(rng, int(np.count_nonzero(turn)), sc)
+    position = np.empty((total, 2))
+    velocity = np.empty((total, 2))
+    _move(born, n_rows, rows_start, start_pos, start_vel, turn, new_vel, sc.dt, position, velocity)
 
     if sc.retire_on_exit:
+        target = np.repeat(np.arange(n, dtype=np.intp), n_rows)
+        cpi = np.arange(total, dtype=np.intp) - np.repeat(rows_start, n_rows) + first[target]
         outside = ((position < 0.0) | (position > sc.region_size)).any(axis=1)
         first_out = np.full(n, np.iinfo(np.intp).max)
         np.minimum.at(first_out, target[outside], cpi[outside])
@@ -194,17 +183,43 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     )
 
 
-def _segmented_cumsum(values: FloatArray, starts: IntArray, total: int) -> FloatArray:
-    """Cumulative sums of ``values`` ((R, d)) restarting at each row in ``starts``.
+@njit
+def _move(
+    born: IntArray,
+    n_rows: IntArray,
+    rows_start: IntArray,
+    start_pos: FloatArray,
+    start_vel: FloatArray,
+    turn: BoolArray,
+    new_vel: FloatArray,
+    dt: float,
+    position: FloatArray,
+    velocity: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """Fill each target's rows, in place: its position and the velocity it holds after the
+    CPI's turn.
 
-    One global cumsum minus the running total before each segment: the rounding error is
-    about 1e-16 times the grand total (around 1e-11 m for a default run).
+    The first row holds the birth position (the initial scene's is moved once first); every
+    later row adds the velocity of the row before times ``dt``. A row with ``turn`` takes
+    the next of ``new_vel`` (in row order).
     """
-    if total == 0:
-        return values.copy()
-    out = np.cumsum(values, axis=0)
-    seg_len = np.diff(np.append(starts, total))
-    before = np.zeros_like(values[: starts.size])
-    before[1:] = out[starts[1:] - 1]
-    out -= np.repeat(before, seg_len, axis=0)
-    return out
+    k = 0
+    for j in range(n_rows.shape[0]):
+        r = rows_start[j]
+        vx, vy = start_vel[j, 0], start_vel[j, 1]
+        x, y = start_pos[j, 0], start_pos[j, 1]
+        if born[j] < 0:
+            x += vx * dt
+            y += vy * dt
+        for i in range(n_rows[j]):
+            if i > 0:
+                x += vx * dt
+                y += vy * dt
+            if turn[r]:
+                vx, vy = new_vel[k, 0], new_vel[k, 1]
+                k += 1
+            position[r, 0] = x
+            position[r, 1] = y
+            velocity[r, 0] = vx
+            velocity[r, 1] = vy
+            r += 1
