@@ -28,13 +28,15 @@ from crnsim.targets import TargetHistory, simulate_targets
 STREAMS = ("scene", "schedule", "noise", "policy")
 
 
+def stream_seeds(seed: int | np.random.SeedSequence) -> dict[str, np.random.SeedSequence]:
+    """The seeds of the run's independent streams, spawned from one seed."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return dict(zip(STREAMS, ss.spawn(len(STREAMS)), strict=True))
+
+
 def streams(seed: int | np.random.SeedSequence) -> dict[str, np.random.Generator]:
     """The run's independent generators, spawned from one seed."""
-    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    return {
-        name: np.random.default_rng(child)
-        for name, child in zip(STREAMS, ss.spawn(len(STREAMS)), strict=True)
-    }
+    return {name: np.random.default_rng(s) for name, s in stream_seeds(seed).items()}
 
 
 @dataclass(eq=False)
@@ -196,7 +198,8 @@ def simulate_group(
     if any(network_key(sc) != key for sc, _ in prepared[1:]):
         raise ValueError("simulate_group: the scenarios differ in more than FC_FIELDS")
     sc0 = prepared[0][0]
-    rng = streams(seed)
+    seeds = stream_seeds(seed)
+    rng = {name: np.random.default_rng(s) for name, s in seeds.items()}
     truth = simulate_targets(sc0, rng["scene"])
     is_update = rng["schedule"].random(sc0.n_cpi) < sc0.update_prob
     stage = NodeStage(sc0, truth, is_update, rng["noise"], block_cpis=block_cpis, trace=trace)
@@ -205,7 +208,7 @@ def simulate_group(
     for sc, pol in prepared:
         if hasattr(pol, "reset"):
             pol.reset()
-        policy_rng = streams(seed)["policy"]  # each member its own copy of the policy stream
+        policy_rng = np.random.default_rng(seeds["policy"])  # each member its own copy
         runs.append(
             FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods, truth=truth)
         )
