@@ -20,6 +20,7 @@ near linear in the number of targets, whatever the size of the scene.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -169,10 +170,7 @@ def gospa_parts(
 @njit
 def gospa_per_period(
     period_cpi: IntArray,
-    first: IntArray,
-    last: IntArray,
-    rows_start: IntArray,
-    position: FloatArray,
+    truth: Any,
     track_offsets: IntArray,
     track_pos: FloatArray,
     c: float,
@@ -181,11 +179,12 @@ def gospa_per_period(
 ) -> None:  # pragma: no cover - compiled
     """GOSPA of every update period into ``out`` (U, 4): gospa, localisation, missed, false.
 
-    ``first``/``last``/``rows_start``/``position`` describe the truth (targets sorted by
-    nothing in particular); ``track_offsets`` (U + 1,) delimit each period's rows of
+    ``truth`` is the ground truth's :class:`~crnsim.targets.Truth` arrays (targets sorted
+    by nothing in particular); ``track_offsets`` (U + 1,) delimit each period's rows of
     ``track_pos`` (the FC's active track estimates). Live targets are kept in a running
     set, so the cost is linear in the run's length.
     """
+    first, last, rows_start, position = truth.first, truth.last, truth.rows_start, truth.position
     n_targets = first.shape[0]
     by_first = np.argsort(first, kind="mergesort")
     live = np.empty(n_targets, dtype=np.int64)

@@ -8,6 +8,7 @@ all age resets of all tracks (Eq. PAoI).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,46 +97,44 @@ def _row_lists(mask: BoolArray) -> list[list[int]]:
     return [flat[bounds[i] : bounds[i + 1]] for i in range(mask.shape[0])]
 
 
+#: A fusion center's recorded (period, track) rows, for compiled code.
+TrackRows = namedtuple("TrackRows", "period ids pos age")
+
+
 @njit
 def _track_errors(
-    period_cpi: IntArray,
-    period: IntArray,
-    ids: IntArray,
-    track_pos: FloatArray,
-    age: FloatArray,
-    first: IntArray,
-    last: IntArray,
-    rows_start: IntArray,
-    position: FloatArray,
-    threshold: float,
-    live: BoolArray,
-    err: FloatArray,
-    sums: FloatArray,
-) -> None:  # pragma: no cover - compiled
+    period_cpi: IntArray, rows: Any, truth: Any, threshold: float
+) -> tuple[BoolArray, FloatArray, FloatArray]:  # pragma: no cover - compiled
     """For each recorded (period, track) row: whether its target is live then, and the
-    position error if so; per period, in ``sums``: the tracks, the live ones, the sum of the
-    ages, the sum of the errors and the live ones with an error under ``threshold``.
+    position error if so (``live``, ``err``); per period (``sums``, (U, 5)): the tracks, the
+    live ones, the sum of the ages, the sum of the errors and the live ones with an error
+    under ``threshold``. ``truth`` is the ground truth's :class:`~crnsim.targets.Truth`.
 
     The sums run in row order, as ``np.bincount`` adds its weights.
     """
-    for r in range(ids.shape[0]):
-        u = period[r]
-        j = ids[r]
+    n = rows.ids.shape[0]
+    live = np.zeros(n, dtype=np.bool_)
+    err = np.zeros(n)
+    sums = np.zeros((period_cpi.shape[0], 5))
+    for r in range(n):
+        u = rows.period[r]
+        j = rows.ids[r]
         cpi = period_cpi[u]
         sums[u, 0] += 1.0
-        sums[u, 2] += age[r]
-        live[r] = first[j] <= cpi and cpi <= last[j]
-        if not live[r]:
+        sums[u, 2] += rows.age[r]
+        if not (truth.first[j] <= cpi and cpi <= truth.last[j]):
             continue
-        row = rows_start[j] + (cpi - first[j])
-        dx = track_pos[r, 0] - position[row, 0]
-        dy = track_pos[r, 1] - position[row, 1]
+        live[r] = True
+        row = truth.rows_start[j] + (cpi - truth.first[j])
+        dx = rows.pos[r, 0] - truth.position[row, 0]
+        dy = rows.pos[r, 1] - truth.position[row, 1]
         e = math.sqrt(dx * dx + dy * dy)
         err[r] = e
         sums[u, 1] += 1.0
         sums[u, 3] += e
         if e < threshold:
             sums[u, 4] += 1.0
+    return live, err, sums
 
 
 def build_tables(
@@ -146,13 +145,10 @@ def build_tables(
     u, m = raw.available.shape
     t = np.arange(1, u + 1)
     ids, period, age = raw.track_id, raw.track_period, raw.track_age
-    live = np.empty(ids.shape[0], dtype=np.bool_)
-    err = np.empty(ids.shape[0])
-    sums = np.zeros((u, 5))  # per period: tracks, live ones, Σ age, Σ error, live under 5 m
-    _track_errors(
-        raw.cpi, period, ids, raw.track_pos, age, truth.first, truth.last, truth.rows_start,
-        truth.position, SUMMARY_THRESHOLD, live, err, sums,
-    )  # fmt: skip
+    truth_arrays = truth.arrays
+    live, err, sums = _track_errors(
+        raw.cpi, TrackRows(period, ids, raw.track_pos, age), truth_arrays, SUMMARY_THRESHOLD
+    )  # sums per period: tracks, live ones, Σ age, Σ error, live ones under 5 m
     lid, lperiod, err = ids[live], period[live], err[live]
     n_tracks, n_live = sums[:, 0].astype(np.int64), sums[:, 1].astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -163,8 +159,8 @@ def build_tables(
     load = raw.counts[:, 4] if raw.counts.shape[1] > 4 else np.full(u, raw.selected.shape[1])
     g = np.zeros((u, 4))
     gospa_per_period(
-        np.ascontiguousarray(raw.cpi, dtype=np.intp), truth.first, truth.last, truth.rows_start,
-        truth.position, np.searchsorted(period, np.arange(u + 1)).astype(np.intp),
+        np.ascontiguousarray(raw.cpi, dtype=np.intp), truth_arrays,
+        np.searchsorted(period, np.arange(u + 1)).astype(np.intp),
         np.ascontiguousarray(raw.track_pos), float(sc.gospa_cutoff), float(sc.gospa_order), g,
     )  # fmt: skip
     n_targets = truth.count_per_cpi()[raw.cpi]

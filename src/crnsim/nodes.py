@@ -29,7 +29,7 @@ import pandas as pd
 from crnsim import kalman
 from crnsim.engine.jit import njit
 from crnsim.scenario import Scenario
-from crnsim.targets import TargetHistory
+from crnsim.targets import TargetHistory, Truth
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -107,7 +107,6 @@ def node_tracks(scenario: Scenario, truth: TargetHistory, is_update: BoolArray) 
 _Tracks = namedtuple("_Tracks", "node target variance started last_measured retired")
 #: held: the held tracks, ascending, ``held[:counters[0]]``; counters[1]: tracks begun.
 _Filters = namedtuple("_Filters", "state cov held counters last_event innov_now")
-_Truth = namedtuple("_Truth", "position rows_start first")
 _Outputs = namedtuple(
     "_Outputs",
     "snap_offsets snap_track snap_state snap_cov last_event interesting "
@@ -119,7 +118,7 @@ _Outputs = namedtuple(
 def _node_block(
     tr: _Tracks,
     st: _Filters,
-    truth: _Truth,
+    truth: Truth,
     noise: FloatArray,
     out: _Outputs,
     is_update: BoolArray,
@@ -311,7 +310,7 @@ class NodeStage:
         self._tracks = _Tracks(
             tr.node, tr.target, tr.variance, tr.started, tr.last_measured, tr.retired
         )
-        self._truth = _Truth(truth.position, truth.rows_start, truth.first)
+        self._truth = truth.arrays
         p = tr.size
         self._filters = _Filters(
             np.zeros((p, 4)),

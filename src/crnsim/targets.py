@@ -12,6 +12,7 @@ Storage is target-major: the rows of target j, one per CPI in which it is live, 
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,9 @@ from crnsim.scenario import Scenario
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 BoolArray = npt.NDArray[np.bool_]
+
+#: The arrays of a :class:`TargetHistory` that compiled code reads, passed as one argument.
+Truth = namedtuple("Truth", "first last rows_start position")
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +68,11 @@ class TargetHistory:
     rows_start: IntArray
     position: FloatArray
     velocity: FloatArray
+
+    @property
+    def arrays(self) -> Truth:
+        """``first``, ``last``, ``rows_start`` and ``position``, for compiled code."""
+        return Truth(self.first, self.last, self.rows_start, self.position)
 
     @property
     def n_targets(self) -> int:
