@@ -349,21 +349,22 @@ def _greedy_matching(
     """Repeatedly the largest remaining W_kj (row-major first among ties); delete its row
     and column; fill by node weight."""
     m, n_tracks = w.shape
-    left = w.copy()
+    row_gone = np.zeros(m, dtype=np.bool_)
+    col_gone = np.zeros(n_tracks, dtype=np.bool_)
     n_pick = min(n, n_tracks)
     for c in range(n_pick):
         best = -np.inf
         bk, bj = 0, 0
         for k in range(m):
+            if row_gone[k]:
+                continue
             for j in range(n_tracks):
-                if left[k, j] > best:
-                    best = left[k, j]
+                if w[k, j] > best and not col_gone[j]:
+                    best = w[k, j]
                     bk, bj = k, j
         out[c] = bk
-        for j in range(n_tracks):
-            left[bk, j] = -np.inf
-        for k in range(m):
-            left[k, bj] = -np.inf
+        row_gone[bk] = True
+        col_gone[bj] = True
     _fill(out, n_pick, n, nw)
 
 
