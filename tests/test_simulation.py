@@ -173,3 +173,24 @@ def test_ecdf_is_a_time_average_of_per_period_fractions():
     )
     # Period 1: fractions under 2 m = 1/2, period 2: 0; mean 1/4.
     np.testing.assert_allclose(r.ecdf([0.0, 2.0, 5.0, 20.0]), [0.0, 0.25, 0.5, 1.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.integers(1, 6), st.floats(0.0, 80.0, allow_nan=False)), min_size=1, max_size=40
+    ),
+    st.lists(st.one_of(st.floats(-1.0, 90.0), st.just(float("nan"))), max_size=8),
+)
+def test_error_ecdf_is_the_mean_over_periods_of_each_periods_fraction(rows, thresholds):
+    # By hand: per period with tracks, the fraction with error < x; then the plain mean.
+    from crnsim.metrics import error_ecdf
+
+    errors = pd.DataFrame(rows, columns=["t", "error"])
+    x = np.array([*thresholds, 0.0, 1e9], dtype=float)
+    want = [
+        np.mean([np.mean(g["error"].to_numpy() < xi) for _, g in errors.groupby("t")]) for xi in x
+    ]
+    got = error_ecdf(errors, x)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert got[-2] == 0.0 and got[-1] == 1.0

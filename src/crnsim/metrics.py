@@ -226,14 +226,17 @@ def error_ecdf(errors: pd.DataFrame, thresholds: npt.ArrayLike) -> FloatArray:
     x = np.asarray(thresholds, dtype=np.float64)
     if errors.empty:
         return np.full(x.shape, np.nan)
-    order = np.argsort(errors["t"].to_numpy(), kind="stable")
-    t = errors["t"].to_numpy()[order]
-    err = errors["error"].to_numpy()[order]
-    start = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
-    counts = np.diff(np.r_[start, t.size])
-    under = np.add.reduceat((err[:, None] < x[None, :]).astype(np.int64), start, axis=0)
-    frac = under / counts[:, None]
-    return frac.mean(axis=0)
+    # Each row weighs 1/(its period's rows) / (periods): the ECDF at x is the total weight of
+    # the rows with error < x, read off the cumulative weights in error order. This costs
+    # O(R log R + T log R) for R rows and T thresholds, not O(R T).
+    _, period, counts = np.unique(errors["t"].to_numpy(), return_inverse=True, return_counts=True)
+    err = errors["error"].to_numpy(dtype=np.float64)
+    order = np.argsort(err, kind="stable")
+    weight = (1.0 / counts)[period.ravel()][order]
+    cum = np.concatenate(([0.0], np.cumsum(weight)))
+    below = np.searchsorted(err[order], x, side="left")  # rows with error < x (NaN sorts last)
+    frac = np.where(below == err.size, 1.0, np.minimum(cum[below] / counts.size, 1.0))
+    return np.where(np.isnan(x), 0.0, frac)
 
 
 def summarize(periods: pd.DataFrame, peaks: pd.DataFrame) -> dict[str, float]:
