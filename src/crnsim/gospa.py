@@ -110,11 +110,23 @@ def gospa_parts(
 
     The parts are in m^p; GOSPA = (localisation + missed + false)^(1/p).
     """
+    return _parts(x, y, c, p, np.empty(4 * (x.shape[0] + y.shape[0]), dtype=np.int64))
+
+
+@njit
+def _parts(
+    x: FloatArray, y: FloatArray, c: float, p: float, work: IntArray
+) -> tuple[float, float, float, int]:  # pragma: no cover - compiled
+    """:func:`gospa_parts`, with ``work`` (≥ 4 (n + m) integers) as its scratch space."""
     n, m = x.shape[0], y.shape[0]
     half = c**p / 2.0
     if n == 0 or m == 0:
         return 0.0, half * n, half * m, 0
-    parent = np.arange(n + m)
+    nm = n + m
+    parent, head, link = work[:nm], work[nm : 2 * nm], work[2 * nm : 3 * nm]
+    xs, ys = work[3 * nm : 3 * nm + n], work[3 * nm + n : 4 * nm]
+    for i in range(nm):
+        parent[i] = i
     if n * m <= 4096:  # small scenes: every pair
         c2 = c * c
         for i in range(n):
@@ -127,43 +139,42 @@ def gospa_parts(
                         parent[ra] = rb
     else:
         _link_by_grid(x, y, c, parent)
-    root = np.empty(n + m, dtype=np.int64)
-    for i in range(n + m):
-        root[i] = _find(parent, i)
-    by_root = np.argsort(root, kind="mergesort")
-    xs = np.empty(n, dtype=np.int64)
-    ys = np.empty(m, dtype=np.int64)
+    # Each cluster's members as a list from its root, ascending; clusters by their root.
+    for i in range(nm):
+        head[i] = -1
+    for i in range(nm - 1, -1, -1):
+        r = _find(parent, i)
+        link[i] = head[r]
+        head[r] = i
     loc = 0.0
     assigned = 0
-    s = 0
-    while s < n + m:
-        e = s + 1
-        while e < n + m and root[by_root[e]] == root[by_root[s]]:
-            e += 1
-        if e - s > 1:  # a cluster with at least one pair closer than c
-            nx = 0
-            ny = 0
-            for v in by_root[s:e]:
-                if v < n:
-                    xs[nx] = v
-                    nx += 1
-                else:
-                    ys[ny] = v - n
-                    ny += 1
-            if nx == 1 or ny == 1:  # most clusters: one target and its track(s)
-                best = math.inf
-                for a in range(nx):
-                    for b in range(ny):
-                        ddx = x[xs[a], 0] - y[ys[b], 0]
-                        ddy = x[xs[a], 1] - y[ys[b], 1]
-                        best = min(best, ddx * ddx + ddy * ddy)
-                loc += math.sqrt(best) ** p
-                assigned += 1
+    for r in range(nm):
+        v = head[r]
+        if v < 0 or link[v] < 0:  # not a root, or a point alone (no pair closer than c)
+            continue
+        nx = 0
+        ny = 0
+        while v >= 0:
+            if v < n:
+                xs[nx] = v
+                nx += 1
             else:
-                loc_c, n_c = _cluster(x, y, xs[:nx], ys[:ny], c, p)
-                loc += loc_c
-                assigned += n_c
-        s = e
+                ys[ny] = v - n
+                ny += 1
+            v = link[v]
+        if nx == 1 or ny == 1:  # most clusters: one target and its track(s)
+            best = math.inf
+            for a in range(nx):
+                for b in range(ny):
+                    ddx = x[xs[a], 0] - y[ys[b], 0]
+                    ddy = x[xs[a], 1] - y[ys[b], 1]
+                    best = min(best, ddx * ddx + ddy * ddy)
+            loc += math.sqrt(best) ** p
+            assigned += 1
+        else:
+            loc_c, n_c = _cluster(x, y, xs[:nx], ys[:ny], c, p)
+            loc += loc_c
+            assigned += n_c
     return loc, half * (n - assigned), half * (m - assigned), assigned
 
 
@@ -188,6 +199,11 @@ def gospa_per_period(
     n_targets = first.shape[0]
     by_first = np.argsort(first, kind="mergesort")
     live = np.empty(n_targets, dtype=np.int64)
+    most_tracks = 0
+    for u in range(period_cpi.shape[0]):
+        most_tracks = max(most_tracks, track_offsets[u + 1] - track_offsets[u])
+    points = np.empty((n_targets, 2))
+    work = np.empty(4 * (n_targets + most_tracks), dtype=np.int64)
     n_live = 0
     nxt = 0
     for u in range(period_cpi.shape[0]):
@@ -204,14 +220,14 @@ def gospa_per_period(
                 live[kept] = live[a]
                 kept += 1
         n_live = kept
-        x = np.empty((n_live, 2))
+        x = points[:n_live]
         for a in range(n_live):
             j = live[a]
             row = rows_start[j] + cpi - first[j]
             x[a, 0] = position[row, 0]
             x[a, 1] = position[row, 1]
         y = track_pos[track_offsets[u] : track_offsets[u + 1]]
-        loc, missed, false, _ = gospa_parts(x, y, c, p)
+        loc, missed, false, _ = _parts(x, y, c, p, work)
         out[u, 0] = (loc + missed + false) ** (1.0 / p)
         out[u, 1] = loc
         out[u, 2] = missed
