@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from crnsim.assignment import _assignment
 from crnsim.engine.jit import njit
-from crnsim.policies.aoi import _assignment
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]

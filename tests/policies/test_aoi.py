@@ -12,8 +12,9 @@ from hypothesis.extra import numpy as hnp
 
 from crnsim.errors import ConfigError
 from crnsim.policies import METHODS, NOT_VISIBLE, UNKNOWN, VISIBLE, AoI, aoi_weights, make_view
-from crnsim.policies.aoi import _coverage_milp, coverage_value, solve
+from crnsim.policies.aoi import coverage_value, solve
 from crnsim.policies.base import View, random_view, validate_selection
+from crnsim.policies.solvers import _coverage_milp
 from crnsim.scenario import Scenario
 
 Problem = tuple[np.ndarray, int, np.ndarray | None]
@@ -360,7 +361,7 @@ def test_hungarian_assignment_is_optimal_like_scipys(w: np.ndarray) -> None:
     scipy's, its total weight may not."""
     from scipy.optimize import linear_sum_assignment
 
-    from crnsim.policies.aoi import _assignment
+    from crnsim.assignment import _assignment
 
     rows, cols = linear_sum_assignment(w, maximize=True)
     best = w[rows, cols].sum()

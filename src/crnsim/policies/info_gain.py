@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from crnsim.engine.jit import njit
-from crnsim.policies.aoi import _fill
 from crnsim.policies.base import NOT_VISIBLE, VISIBLE, BasePolicy, BoolArray, FloatArray, IntArray
+from crnsim.policies.solvers import _fill
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View

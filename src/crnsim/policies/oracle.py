@@ -18,8 +18,8 @@ import numpy as np
 
 from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.aoi import _fill
 from crnsim.policies.base import BasePolicy, BoolArray, FloatArray, IntArray
+from crnsim.policies.solvers import _fill
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
