@@ -10,20 +10,17 @@ import numpy as np
 from gymnasium import spaces
 
 from crnsim.engine.episode import Episode
-from crnsim.envs.core import (
+from crnsim.envs.encoding import (
     ACTIONS,
     MAX_TRACKS,
-    REWARDS,
     Observation,
-    PeriodScorer,
-    StepReports,
     check_choice,
     check_max_tracks,
     check_scenario,
     observation,
-    reward_of,
     to_selection,
 )
+from crnsim.envs.rewards import REWARDS, PeriodScorer, StepReports, reward_of
 from crnsim.policies.base import View
 from crnsim.scenario import Scenario
 
@@ -33,7 +30,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
 
     Between two steps the network runs on to the next update period (the CPIs without an
     update are not steps). The observation is what the fusion center knows (see
-    :mod:`crnsim.envs.core` for its keys, padding and what happens beyond ``max_tracks``); the
+    :mod:`crnsim.envs.encoding` for its keys, padding and what happens beyond ``max_tracks``); the
     action names the nodes to poll; the reward is minus the period's GOSPA (or mean error, or
     mean age), exactly the value ``simulate``'s periods table records for it.
 
@@ -50,7 +47,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
     action : {"multi-binary", "scores"}
         ``MultiBinary(M)``, repaired deterministically when it does not hold exactly C ones,
         or ``Box(-1, 1, (M,))`` scores of which the C highest are polled
-        (:func:`crnsim.envs.core.to_selection`).
+        (:func:`crnsim.envs.encoding.to_selection`).
 
     Notes
     -----
