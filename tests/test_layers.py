@@ -1,4 +1,5 @@
-"""The layers: the library never imports the paper's reproduction, nor the command line."""
+"""The layers: the library never imports the paper's reproduction, nor the command line; the
+metrics never import the policies; and no module imports itself back through others."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import crnsim
 
 PACKAGE = Path(crnsim.__file__).parent
 #: Modules above the library: they may import anything.
-TOP = {"cli.py", "__main__.py"}
+TOP = {"cli.py", "cli_common.py", "__main__.py"}
 
 
 def imported_modules(path: Path) -> set[str]:
@@ -59,3 +60,73 @@ def test_importing_the_library_loads_no_paper_module():
 def test_paper_modules_stay_small():
     sizes = {p.name: len(p.read_text().splitlines()) for p in (PACKAGE / "paper").glob("*.py")}
     assert sizes and max(sizes.values()) <= 500, sizes
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def load_time_imports(path: Path, modules: set[str]) -> set[str]:
+    """The crnsim modules a file imports when it is loaded: its module-level imports (not the
+    deferred ones in functions, nor those under ``if TYPE_CHECKING``), each with the packages
+    it loads on the way (``crnsim.a.b`` loads ``crnsim.a``) other than the file's own."""
+    own = module_name(path).split(".")
+    found: set[str] = set()
+
+    def visit(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.If):
+                if "TYPE_CHECKING" not in ast.unparse(node.test):
+                    visit(node.body)
+                    visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                visit(node.body)
+            elif isinstance(node, ast.Import):
+                found.update(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    found.add(sub if sub in modules else node.module)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")).body)
+    loaded: set[str] = set()
+    for name in found & modules:
+        parts = name.split(".")
+        loaded |= {
+            ".".join(parts[:i])
+            for i in range(1, len(parts) + 1)
+            if parts[:i] != own[:i] or i > len(own)
+        }
+    return loaded & modules
+
+
+def test_no_import_cycles():
+    paths = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph = {m: load_time_imports(p, set(paths)) for m, p in paths.items()}
+    assert graph["crnsim.policies.aoi"] >= {"crnsim.policies.solvers", "crnsim.engine.jit"}
+    cycles: list[list[str]] = []
+    state: dict[str, int] = {}  # 1 on the current path, 2 done
+    path: list[str] = []
+
+    def walk(m: str) -> None:
+        state[m] = 1
+        path.append(m)
+        for n in sorted(graph[m]):
+            if state.get(n) == 1:
+                cycles.append([*path[path.index(n) :], n])
+            elif n not in state:
+                walk(n)
+        path.pop()
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            walk(m)
+    assert not cycles, [" -> ".join(c) for c in cycles]
+
+
+def test_the_metrics_never_import_the_policies():
+    for name in ("metrics.py", "gospa.py", "assignment.py"):
+        imports = imported_modules(PACKAGE / name)
+        assert not [m for m in imports if m.startswith("crnsim.policies")], name

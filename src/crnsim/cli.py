@@ -1,26 +1,41 @@
-"""The ``crnsim`` command line.
+"""The ``crnsim`` command line: the app and its commands.
 
 Every user mistake (a bad field, file, policy or method) is a :class:`ConfigError`, printed
-as one line naming what is wrong, with exit status 2 and nothing written.
+as one line naming what is wrong, with exit status 2 and nothing written. What the commands
+share (consoles, errors, options, scenario and policy from options) is in
+:mod:`crnsim.cli_common`.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 
 from crnsim import __version__
+from crnsim.cli_common import (
+    Backend,
+    BlockSeconds,
+    Force,
+    Scheduler,
+    Workers,
+    _error_axis,
+    build_scenario,
+    console,
+    err_console,
+    fail,
+    interrupted,
+    note,
+    policy_from_options,
+    print_summary,
+    write_run,
+)
 from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
 from crnsim.policies import POLICY_NAMES, Full
 from crnsim.policies import label as policy_label
-from crnsim.policies.registry import from_spec, lookup, parse_spec
-from crnsim.scenario import Scenario
 
 app = typer.Typer(
     name="crnsim",
@@ -30,14 +45,6 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console()
-err_console = Console(stderr=True)
-
-
-def fail(message: str) -> None:
-    """Print a one-line error and exit with status 2."""
-    err_console.print(f"crnsim: error: {message}", highlight=False, markup=False, soft_wrap=True)
-    raise typer.Exit(2)
 
 
 def version_callback(value: bool) -> None:
@@ -56,68 +63,6 @@ def _main(
     ] = False,
 ) -> None:
     """crnsim: simulate a cognitive radar network whose fusion center hears C of M nodes."""
-
-
-def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
-    """Scenario from an optional TOML file, with command-line overrides that are not None."""
-    given = {k: v for k, v in overrides.items() if v is not None}
-    if config is not None:
-        return Scenario.from_toml(config, **given)
-    return Scenario(**given)
-
-
-def print_summary(
-    title: str, rows: list[dict[str, Any]], labels: list[str], note: str | None = None
-) -> None:
-    """Print a summary table whole at the terminal's width (80 columns in a pipe)."""
-    from crnsim.console import summary_table
-
-    console.print(summary_table(title, rows, labels, note=note, width=console.width))
-
-
-def _error_axis(value: str) -> bool:
-    if value not in ("log", "linear"):
-        raise ConfigError(f"--error-axis must be log or linear, got {value!r}")
-    return value == "log"
-
-
-def note(message: str) -> None:
-    """One line on stderr saying what crnsim does about an option."""
-    err_console.print(f"crnsim: note: {message}", highlight=False, markup=False, soft_wrap=True)
-
-
-def policy_from_options(
-    spec: str,
-    *,
-    method: str | None = None,
-    age: str | None = None,
-    reward: str | None = None,
-    exploration: float | None = None,
-) -> Any:
-    """The policy of ``--policy SPEC``; ``--method``, ``--age``, ``--reward`` and
-    ``--exploration`` add the options ``method``/``age`` of aoi and ``reward``/``c`` of ucb."""
-    parsed = parse_spec(spec)
-    name = (parsed.name or "").lower()
-    options, bare = dict(parsed.options), parsed.bare
-    short = lookup(name).short if parsed.name is not None else None
-    if bare is not None and short is not None:  # aoi:coverage, short for method=coverage
-        options, bare = {short: bare, **options}, None
-    given = False
-    for flag, key, value, owner in (
-        ("--method", "method", method, "aoi"),
-        ("--age", "age", age, "aoi"),
-        ("--reward", "reward", reward, "ucb"),
-        ("--exploration", "c", exploration, "ucb"),
-    ):
-        if value is None:
-            continue
-        if name != owner:
-            raise ConfigError(f"{flag} applies only to policy {owner!r}, not {spec!r}")
-        if key in {k.lower() for k in options}:
-            raise ConfigError(f"{flag} and the option {key!r} of --policy {spec!r}: give one")
-        options[key] = value
-        given = True
-    return from_spec(replace(parsed, options=options, bare=bare) if given else parsed)
 
 
 @app.command()
@@ -234,65 +179,6 @@ def run(
     )
     if out is not None:
         console.print(f"wrote {out}")
-
-
-def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
-    """The tables of one run into a results folder, replacing its old ones in one step."""
-    from crnsim.io import write_json, write_parquet
-
-    with folder.staged() as stage:
-        write_parquet(result.periods, stage / "periods.parquet")
-        write_parquet(result.errors, stage / "errors.parquet")
-        write_parquet(result.peaks, stage / "peaks.parquet")
-        write_parquet(result.nodes, stage / "nodes.parquet")
-        write_json(
-            {
-                "crnsim_version": __version__,
-                "policy": name,
-                "seed": seed,
-                "scenario": result.scenario.model_dump(),
-                "summary": result.summary(),
-            },
-            stage / "scenario.json",
-        )
-        if result.trace is not None:
-            for stem, table in result.trace.items():
-                write_parquet(table, stage / f"{stem}.parquet")
-
-
-Workers = Annotated[
-    int | None,
-    typer.Option(help="Worker processes, local or of a Dask local cluster (default: all cores)."),
-]
-Backend = Annotated[
-    str | None,
-    typer.Option(
-        help="Where the runs go: local (a process pool on this machine; the default) or dask "
-        "(a Dask cluster; needs pip install 'crnsim\\[distributed]').",
-        show_default=False,
-    ),
-]
-Scheduler = Annotated[
-    str | None,
-    typer.Option(
-        help="Address of a running Dask scheduler, e.g. tcp://host:8786 (implies --backend "
-        "dask). Without it, --backend dask starts a local cluster of --workers processes.",
-        show_default=False,
-    ),
-]
-Force = Annotated[
-    bool,
-    typer.Option(
-        "--force", help="Replace the results in --out (only files crnsim wrote are deleted)."
-    ),
-]
-BlockSeconds = Annotated[
-    float,
-    typer.Option(
-        "--block-seconds",
-        help="Target seconds of work in each block of runs sent to a worker.",
-    ),
-]
 
 
 @app.command()
@@ -546,14 +432,3 @@ def main() -> None:
     except KeyboardInterrupt:
         err_console.print("crnsim: interrupted")
         sys.exit(130)
-
-
-def interrupted(out: Path) -> None:
-    """Ctrl-C during a sweep: say what is kept and how to go on, exit 130."""
-    err_console.print(
-        f"crnsim: interrupted; the finished runs are kept in {out}/.store: run the same "
-        "command with --resume to continue",
-        highlight=False,
-        markup=False,
-    )
-    raise typer.Exit(130)
