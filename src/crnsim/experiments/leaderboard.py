@@ -1,6 +1,6 @@
 """The leaderboard's files: Markdown, self-contained HTML and a figure per metric.
 
-Drawn from :func:`crnsim.experiments.compare.leaderboard`'s table only (no numbers of their
+Drawn from :func:`crnsim.experiments.ranking.leaderboard`'s table only (no numbers of their
 own). Policies keep one order and one colour in every table and panel.
 ``leaderboard.md`` links the figure files; ``leaderboard.html`` embeds the PNGs as base64
 and carries its own CSS, so it can be mailed or archived alone.
@@ -18,12 +18,9 @@ from typing import Any
 import pandas as pd
 from matplotlib.figure import Figure
 
-from crnsim.experiments.compare import (
-    COMPARE_METRICS,
-    REFERENCE,
-    SuiteScenario,
-)
 from crnsim.experiments.grid import Grid
+from crnsim.experiments.ranking import COMPARE_METRICS, REFERENCE
+from crnsim.experiments.suite import SuiteScenario
 from crnsim.io import write_atomic, write_parquet
 from crnsim.plots import save_figure
 

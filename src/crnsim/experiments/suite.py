@@ -1,0 +1,191 @@
+"""The suite of ``crnsim compare`` (EXTENSIONS.md §6): its named scenarios (:data:`SUITE`,
+and a user's from scenario files), its default policies, and the one grid they make.
+
+:func:`suite_grid` turns scenarios and policies into one :class:`~crnsim.experiments.grid.Grid`
+(a scenario is a grid point); :func:`runs_table` names each run's scenario again.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from crnsim.errors import ConfigError
+from crnsim.experiments.grid import METRICS, Grid, PolicyLike
+from crnsim.experiments.ranking import REFERENCE
+from crnsim.policies import available, label, lookup
+from crnsim.scenario import Scenario, read_toml
+
+
+@dataclass(frozen=True)
+class SuiteScenario:
+    """A named scenario of the suite: overrides of the paper's defaults, and why."""
+
+    name: str
+    changes: dict[str, Any]
+    stresses: str
+    source: str = "suite"  # or the scenario file it was read from
+
+    def scenario(self) -> Scenario:
+        return Scenario(**self.changes)
+
+
+#: The standard suite (EXTENSIONS.md §6): the paper's defaults (Table I, C = 5, 2,000 CPIs)
+#: with one change each.
+SUITE: dict[str, SuiteScenario] = {
+    s.name: s
+    for s in (
+        SuiteScenario("paper", {}, "the paper's setting"),
+        SuiteScenario("tight", {"capacity": 2}, "severe bandwidth limit"),
+        SuiteScenario("maneuvering", {"turn_prob": 0.05}, "frequent turns"),
+        SuiteScenario("dense", {"birth_rate": 0.3}, "many targets"),
+        SuiteScenario("sparse", {"observe_prob": 0.1}, "few nodes see each target"),
+        SuiteScenario(
+            "large", {"n_nodes": 60, "capacity": 10, "birth_rate": 0.4}, "a larger network"
+        ),
+        SuiteScenario("poor-sensors", {"variance_scale": 10.0}, "noisy nodes"),
+    )
+}
+
+#: ``--quick``: at most this many runs of this many CPIs per (scenario, policy).
+QUICK = {"runs": 5, "n_cpi": 500}
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+def builtin_policies() -> list[str]:
+    """Every built-in policy name of the registry (not entry points), in registry order.
+
+    A name is built in when its factory is defined in crnsim itself, so policies added to
+    crnsim appear here on their own; a user's ``register`` or an entry point does not.
+    """
+    names = []
+    for name in available():
+        try:
+            entry = lookup(name)
+        except ConfigError:  # a broken entry point is not a built-in
+            continue
+        if getattr(entry.factory, "__module__", "").startswith("crnsim."):
+            names.append(name)
+    return names
+
+
+def load_scenario_file(path: str | Path) -> SuiteScenario:
+    """A user's scenario from a TOML file of Scenario fields (top level or ``[scenario]``).
+
+    Its name is the file's ``name`` key, else the file's stem; an optional ``stresses`` key
+    describes it. Raises :class:`ConfigError` naming the file and the bad key.
+    """
+    p = Path(path)
+    doc = dict(read_toml(p))
+    name = doc.pop("name", p.stem)
+    stresses = doc.pop("stresses", f"from {p.name}")
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ConfigError(
+            f"{p}: field 'name': must be letters, digits, '-', '_' or '.', got {name!r}"
+        )
+    if not isinstance(stresses, str):
+        raise ConfigError(f"{p}: field 'stresses': must be a string")
+    if "scenario" in doc and isinstance(doc["scenario"], dict):
+        extra = set(doc) - {"scenario"}
+        if extra:
+            raise ConfigError(f"{p}: unknown top-level key {sorted(extra)[0]!r}")
+        doc = doc["scenario"]
+    try:
+        sc = Scenario(**doc)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    default = Scenario().model_dump()
+    changes = {k: v for k, v in sc.model_dump().items() if v != default[k]}
+    return SuiteScenario(name, changes, stresses, source=str(p))
+
+
+def select_scenarios(
+    names: Sequence[str] = (), files: Sequence[str | Path] = ()
+) -> list[SuiteScenario]:
+    """The scenarios to run: ``names`` from the suite (all of it if neither is given) and
+    one per scenario file, in that order. Raises ConfigError on an unknown name, a file that
+    reuses a name, or two scenarios that are the same."""
+    chosen: list[SuiteScenario] = []
+    for name in names or (list(SUITE) if not files else []):
+        key = name.strip().lower()
+        if key not in SUITE:
+            raise ConfigError(f"unknown scenario {name!r} (choose from {', '.join(SUITE)})")
+        if SUITE[key] not in chosen:
+            chosen.append(SUITE[key])
+    for path in files:
+        sc = load_scenario_file(path)
+        if sc.name.lower() in SUITE or any(c.name == sc.name for c in chosen):
+            raise ConfigError(
+                f"{path}: scenario name {sc.name!r} is already taken; set another 'name'"
+            )
+        chosen.append(sc)
+    for i, a in enumerate(chosen):
+        for b in chosen[:i]:
+            if a.changes == b.changes:
+                raise ConfigError(
+                    f"{a.source}: scenario {a.name!r} is the same as scenario {b.name!r}"
+                )
+    return chosen
+
+
+def suite_grid(
+    scenarios: Sequence[SuiteScenario],
+    policies: Sequence[PolicyLike],
+    *,
+    runs: int,
+    seed: int = 0,
+    quick: bool = False,
+) -> Grid:
+    """One grid: a point per scenario, the policies (``aoi`` first, added if missing).
+
+    With ``quick``, runs are at most QUICK["runs"] and CPIs at most QUICK["n_cpi"].
+    """
+    pols = list(policies)
+    if REFERENCE not in [label(p) for p in pols]:
+        pols.insert(0, REFERENCE)
+    points = [dict(s.changes) for s in scenarios]
+    base = Scenario()
+    if quick:
+        runs = min(runs, QUICK["runs"])
+        base = Scenario(n_cpi=QUICK["n_cpi"])
+        for point in points:
+            if point.get("n_cpi", math.inf) > QUICK["n_cpi"]:
+                point.pop("n_cpi", None)
+    for i, point in enumerate(points):  # rows are told apart by their point's fields
+        if point in points[:i]:
+            other = scenarios[points.index(point)].name
+            raise ConfigError(
+                f"scenario {scenarios[i].name!r}: the same as scenario {other!r} with --quick"
+            )
+    return Grid(base=base, points=points, policies=pols, runs=runs, seed=seed)
+
+
+def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> list[str]:
+    """The scenario name of each row of ``run_grid(grid)`` (point ``i`` is ``names[i]``).
+
+    Rows are matched on the point fields (distinct for distinct scenarios).
+    """
+    fields = sorted({k for p in grid.points for k in p})
+    by_values = {
+        tuple(p.get(f, getattr(grid.base, f)) for f in fields): name
+        for p, name in zip(grid.points, names, strict=True)
+    }
+    keys = zip(*(table[f].tolist() for f in fields), strict=True) if fields else None
+    if keys is None:
+        return [names[0]] * len(table)
+    return [by_values[tuple(k)] for k in keys]
+
+
+def runs_table(table: pd.DataFrame, grid: Grid, scenarios: Sequence[SuiteScenario]) -> pd.DataFrame:
+    """``runs.parquet``: one row per run, as ``crnsim sweep`` writes, led by ``scenario``."""
+    fields = sorted({k for p in grid.points for k in p})
+    out = table[[*fields, "policy", "run", "seed", *METRICS]].copy()
+    out.insert(0, "scenario", scenario_column(table, grid, [s.name for s in scenarios]))
+    return out
