@@ -68,7 +68,8 @@ import numpy as np
 import crnsim
 from crnsim import kalman
 from crnsim import metrics as crn_metrics
-from crnsim.nodes import NodeStage, simulate_nodes
+from crnsim.node_history import simulate_nodes
+from crnsim.nodes import NodeStage
 from crnsim.policies import AoI
 from crnsim.policies.aoi import METHODS, solve
 from crnsim.policies.round_robin import RoundRobin

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from crnsim import kalman
-from crnsim.nodes import NodeHistory
+from crnsim.node_history import NodeHistory
 from crnsim.policies.base import NOT_VISIBLE, UNKNOWN, VISIBLE, Reports, make_view
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import crnsim
 from crnsim.errors import ConfigError
-from crnsim.nodes import simulate_nodes
+from crnsim.node_history import simulate_nodes
 from crnsim.policies import UCB, AoI, Full, Random, RoundRobin
 from crnsim.simulation import simulate_group, streams
 from crnsim.targets import simulate_targets

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from crnsim.engine.loop import FCRun
-from crnsim.nodes import NodeBlock, NodeHistory, NodeTracks
+from crnsim.node_history import NodeHistory
+from crnsim.nodes import NodeBlock, NodeTracks
 from crnsim.policies.base import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.scenario import Scenario
 

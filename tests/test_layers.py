@@ -130,3 +130,16 @@ def test_the_metrics_never_import_the_policies():
     for name in ("metrics.py", "gospa.py", "assignment.py"):
         imports = imported_modules(PACKAGE / name)
         assert not [m for m in imports if m.startswith("crnsim.policies")], name
+
+
+#: "No module over about 500 lines" (issue 8): a module that grows past this is split.
+MAX_MODULE_LINES = 520
+
+
+def test_no_module_is_over_about_500_lines():
+    lines = {
+        str(p.relative_to(PACKAGE)): len(p.read_text(encoding="utf-8").splitlines())
+        for p in PACKAGE.rglob("*.py")
+    }
+    long = {name: n for name, n in lines.items() if n > MAX_MODULE_LINES}
+    assert not long, f"split these modules: {long}"

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from crnsim.nodes import simulate_nodes
+from crnsim.node_history import simulate_nodes
 from crnsim.scenario import Scenario
 from crnsim.simulation import streams
 from crnsim.targets import simulate_targets

@@ -19,7 +19,8 @@ from crnsim.engine.loop import FCRun
 from crnsim.errors import ConfigError
 from crnsim.limits import check_memory, check_seed
 from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
-from crnsim.nodes import NodeBlock, NodeHistory, NodeStage, NodeTracks, simulate_nodes
+from crnsim.node_history import NodeHistory, simulate_nodes
+from crnsim.nodes import NodeBlock, NodeStage, NodeTracks
 from crnsim.policies import Full, Policy, resolve
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
@@ -236,7 +237,7 @@ def simulate_group(
 
 
 def _joined(tracks: NodeTracks, blocks: list[NodeBlock], n_nodes: int) -> NodeHistory:
-    from crnsim.nodes import join_blocks
+    from crnsim.node_history import join_blocks
 
     return join_blocks(tracks, blocks, n_nodes)
 

@@ -1,28 +1,21 @@
 """Running a grid's tasks: in this process, on a local process pool or a Dask cluster.
 
 Tasks go out to workers in *blocks* of consecutive tasks, each a few seconds of work
-(:func:`block_size`), so that scheduling costs little next to computing. Blocks come back as
-they finish, on a local process pool or a Dask cluster (``backend="dask"``,
-:mod:`crnsim.experiments.dask`). Each finished task is stored at once, by this process, in a
-:class:`~crnsim.experiments.store.Store`; ``resume=True`` skips the stored ones, so an
-interrupted sweep loses only the tasks in flight and, resumed, ends with the same tables as an
-uninterrupted one. Results do not depend on the backend, the number of workers, the block size
-or the order in which blocks finish: a task's table depends on the task only, and
-:func:`assemble` takes each task once, in a fixed order.
+(:mod:`crnsim.experiments.blocks`), so that scheduling costs little next to computing.
+Blocks come back as they finish, on a local process pool (:mod:`crnsim.experiments.pool`)
+or a Dask cluster (``backend="dask"``, :mod:`crnsim.experiments.dask`). Each finished task
+is stored at once, by this process, in a :class:`~crnsim.experiments.store.Store`;
+``resume=True`` skips the stored ones, so an interrupted sweep loses only the tasks in
+flight and, resumed, ends with the same tables as an uninterrupted one. Results do not
+depend on the backend, the number of workers, the block size or the order in which blocks
+finish: a task's table depends on the task only, and :func:`assemble` takes each task once,
+in a fixed order.
 """
 
 from __future__ import annotations
 
-import contextlib
-import itertools
-import math
-import os
-import signal
-import sys
-import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,109 +24,52 @@ from typing import Any
 import pandas as pd
 
 from crnsim.errors import ConfigError
-from crnsim.experiments.grid import (
-    METRICS,
-    SERIES,
-    THRESHOLDS,
-    Grid,
-    Task,
-    fresh_policy,
-    make_tasks,
+from crnsim.experiments.blocks import (
+    AHEAD_PER_WORKER,
+    BLOCK_SECONDS,
+    BLOCKS_PER_WORKER,
+    PROBE_TASKS,
+    block_size,
+    make_blocks,
+    run_block,
+    run_blocks,
+    run_task,
+    unfinished,
 )
+from crnsim.experiments.grid import SERIES, THRESHOLDS, Grid, Task, make_tasks
+from crnsim.experiments.pool import POOL_RETRIES, close_pool, local_pool, note, run_local
 from crnsim.experiments.store import Store
 from crnsim.io import ResultsFolder, check_output, results_folder
 from crnsim.limits import cap_workers, check_memory, estimate_bytes, usable_cores
 from crnsim.policies import label
 from crnsim.scenario import Scenario
-from crnsim.simulation import simulate_group
 
-
-def run_task(task: Task) -> pd.DataFrame:
-    """Run one task; one row per (point, policy) with summaries and reduced curves."""
-    rows = []
-    members = [
-        (Scenario(**{**task.base, **overrides}), fresh_policy(spec))
-        for _, overrides, _, spec in task.members
-    ]
-    # One network for the whole task, consumed block by block by every member's FC.
-    results = simulate_group([sc for sc, _ in members], [p for _, p in members], task.seed)
-    for (point, _, name, _), result in zip(task.members, results, strict=True):
-        summary = result.summary()
-        periods = result.periods
-        rows.append(
-            {
-                "point": point,
-                "policy": name,
-                "run": task.run,
-                "seed": task.seed,
-                **{k: summary[k] for k in METRICS},
-                "n_periods": len(periods),
-                "ecdf": result.ecdf(THRESHOLDS).tolist(),
-                **{f"{k}_t": periods[k].to_numpy(dtype=float).tolist() for k in SERIES},
-            }
-        )
-    return pd.DataFrame(rows)
-
-
-def run_block(tasks: Sequence[Task]) -> list[pd.DataFrame]:
-    """Run a block of tasks, one after the other; one table per task, in order.
-
-    The unit of work sent to a worker (a top-level function, so it pickles by reference).
-    """
-    return [run_task(task) for task in tasks]
-
-
-def _timed_block(tasks: Sequence[Task]) -> tuple[list[pd.DataFrame], list[float]]:
-    """:func:`run_block` and the duration of each task in seconds, measured where it ran."""
-    tables, seconds = [], []
-    for task in tasks:
-        t0 = time.perf_counter()
-        tables.append(run_task(task))
-        seconds.append(time.perf_counter() - t0)
-    return tables, seconds
-
-
-#: Target duration of one block of tasks, in seconds (``block_seconds``).
-BLOCK_SECONDS = 2.0
-
-#: Blocks per worker at least, so that the last blocks to finish keep every worker busy.
-BLOCKS_PER_WORKER = 4
-
-#: Tasks in each first, timed block: the first task in a fresh worker also pays its imports
-#: and compilation, so the last one is the measure.
-PROBE_TASKS = 2
-
-
-def block_size(
-    task_seconds: float, *, n_tasks: int, n_workers: int, block_seconds: float = BLOCK_SECONDS
-) -> int:
-    """Tasks per block: ``block_seconds`` of work, but at least BLOCKS_PER_WORKER per worker.
-
-    Parameters
-    ----------
-    task_seconds
-        Measured duration of one task.
-    n_tasks
-        Tasks left to send.
-    n_workers
-        Workers (worker threads) that will share them.
-    block_seconds
-        Target duration of one block.
-
-    Returns
-    -------
-    int
-        ``min(round(block_seconds / task_seconds), ceil(n_tasks / (4 n_workers)))``, at
-        least 1.
-    """
-    by_time = round(block_seconds / max(task_seconds, 1e-9))
-    by_balance = math.ceil(n_tasks / (BLOCKS_PER_WORKER * max(n_workers, 1)))
-    return max(1, min(by_time, by_balance))
-
-
-def make_blocks(tasks: Sequence[Task], size: int) -> list[tuple[Task, ...]]:
-    """Consecutive blocks of ``size`` tasks (the last one shorter), in order."""
-    return [tuple(tasks[i : i + size]) for i in range(0, len(tasks), size)]
+__all__ = [  # the names this module always offered, wherever they live now
+    "AHEAD_PER_WORKER",
+    "BACKENDS",
+    "BLOCKS_PER_WORKER",
+    "BLOCK_SECONDS",
+    "POOL_RETRIES",
+    "PROBE_TASKS",
+    "Progress",
+    "assemble",
+    "block_size",
+    "check_grid_memory",
+    "check_options",
+    "close_pool",
+    "default_workers",
+    "grid_folder",
+    "local_pool",
+    "make_blocks",
+    "note",
+    "resolve_backend",
+    "run_block",
+    "run_blocks",
+    "run_grid",
+    "run_local",
+    "run_task",
+    "unfinished",
+]
 
 
 @dataclass
@@ -186,48 +122,6 @@ def default_workers() -> int:
 MAX_BLOCK_SECONDS = 3600.0
 #: Largest ``block_tasks``.
 MAX_BLOCK_TASKS = 1_000_000
-#: Fresh local pools started after workers died, before a sweep gives up.
-POOL_RETRIES = 3
-
-
-def note(message: str) -> None:
-    """A one-line note on stderr (a capped option, a retry)."""
-    print(f"crnsim: note: {message}", file=sys.stderr, flush=True)
-
-
-def _worker_init(parent: int) -> None:
-    """Initializer of a local pool worker: die with the parent, leave Ctrl-C to it.
-
-    On Linux, prctl(PR_SET_PDEATHSIG, SIGKILL) makes the kernel kill the worker when its
-    parent dies, even by SIGKILL; SIGINT is ignored, so that a Ctrl-C in the terminal reaches
-    the parent only, which then stops the pool; SIGTERM ends the worker.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for sig in (signal.SIGTERM, signal.SIGHUP):  # not the command line's handlers
-        signal.signal(sig, signal.SIG_DFL)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        with contextlib.suppress(OSError, AttributeError):  # pragma: no cover - no prctl
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-
-def local_pool(n_workers: int) -> ProcessPoolExecutor:
-    """A local process pool whose workers die with this process."""
-    return ProcessPoolExecutor(
-        max_workers=n_workers, initializer=_worker_init, initargs=(os.getpid(),)
-    )
-
-
-def close_pool(pool: ProcessPoolExecutor, *, kill: bool) -> None:
-    """Shut ``pool`` down; with ``kill``, stop its workers now (an error or an interrupt)."""
-    if kill:
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            if proc.is_alive():
-                proc.kill()
-    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def check_options(
@@ -471,134 +365,6 @@ def grid_folder(
         check_grid_memory(grid, cap_workers(workers))
     with results_folder(out, force=force, resume=resume) as folder:
         yield folder
-
-
-def unfinished(tasks: Iterable[Task], results: dict[str, pd.DataFrame]) -> Iterator[Task]:
-    """The tasks without a table in ``results`` yet, in order, made as they are taken."""
-    return (t for t in tasks if t.name not in results)
-
-
-def run_local(
-    tasks: Sequence[Task],
-    finished: Callable[[Task, pd.DataFrame], None],
-    results: dict[str, pd.DataFrame],
-    n_workers: int,
-    block_seconds: float,
-    block_tasks: int | None,
-) -> None:
-    """Run the tasks not in ``results`` on a local pool; if a worker dies, run what is left
-    on a fresh pool.
-
-    A dead worker breaks a ProcessPoolExecutor (every pending block fails with
-    BrokenProcessPool); the tasks not finished are sent again to a new pool, at most
-    POOL_RETRIES times. ``finished`` takes each task once, so nothing is lost or doubled.
-    """
-    for attempt in range(POOL_RETRIES + 1):
-        n_left = len(tasks) - len(results)
-        if not n_left:
-            return
-        if attempt:
-            note(
-                f"a worker process died; running the {n_left} unfinished tasks on a fresh "
-                f"pool (retry {attempt} of {POOL_RETRIES})"
-            )
-        pool = local_pool(n_workers)
-        broken = True
-        try:
-            run_blocks(
-                pool,
-                unfinished(tasks, results),
-                finished,
-                n_tasks=n_left,
-                n_workers=n_workers,
-                block_seconds=block_seconds,
-                block_tasks=block_tasks,
-            )
-            broken = False
-        except BrokenProcessPool:
-            continue
-        finally:
-            close_pool(pool, kill=broken)
-    if len(tasks) > len(results):
-        raise ConfigError(
-            f"worker processes died {POOL_RETRIES + 1} times (out of memory?); the finished "
-            "runs are kept: run the same command with --resume to continue"
-        )
-
-
-#: Blocks sent ahead per worker: enough that no worker waits for its next block, few enough
-#: that a grid of millions of tasks holds only these in memory (tasks are made as sent).
-AHEAD_PER_WORKER = 2
-
-
-def run_blocks(
-    pool: Executor,
-    tasks: Iterable[Task],
-    finished: Callable[[Task, pd.DataFrame], None],
-    *,
-    n_tasks: int | None = None,
-    n_workers: int,
-    block_seconds: float = BLOCK_SECONDS,
-    block_tasks: int | None = None,
-) -> None:
-    """Run ``tasks`` on ``pool`` in blocks; call ``finished(task, table)`` as blocks finish.
-
-    Without ``block_tasks``, each worker first gets one block of PROBE_TASKS tasks, timed task
-    by task where it runs; when the first of these is back, the rest go out in blocks of
-    :func:`block_size` tasks, sized from its last task's duration. At most AHEAD_PER_WORKER
-    blocks per worker wait or run at a time; the next is taken from ``tasks`` (an iterator
-    is fine: give its length as ``n_tasks``) as one comes back. ``finished`` is called in
-    this process, in completion order.
-    On an error or an interrupt, blocks not yet started are cancelled.
-    """
-    source = iter(tasks)
-    left = len(tasks) if n_tasks is None else n_tasks  # type: ignore[arg-type]
-    pending: dict[Future[Any], tuple[Task, ...]] = {}
-    timed: set[Future[Any]] = set()
-    size = block_tasks
-
-    def send(n: int, *, probe: bool = False) -> bool:
-        nonlocal left
-        block = tuple(itertools.islice(source, n))
-        if not block:
-            return False
-        left -= len(block)
-        fut = pool.submit(_timed_block if probe else run_block, block)
-        pending[fut] = block
-        if probe:
-            timed.add(fut)
-        return True
-
-    def top_up() -> None:
-        while size is not None and len(pending) < AHEAD_PER_WORKER * n_workers and send(size):
-            pass
-
-    if size is None:
-        for _ in range(n_workers):
-            send(PROBE_TASKS, probe=True)
-    top_up()
-    try:
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                block = pending.pop(fut)
-                if fut in timed:
-                    tables, seconds = fut.result()
-                    if size is None:
-                        size = block_size(
-                            seconds[-1],
-                            n_tasks=left,
-                            n_workers=n_workers,
-                            block_seconds=block_seconds,
-                        )
-                else:
-                    tables = fut.result()
-                for task, table in zip(block, tables, strict=True):
-                    finished(task, table)
-            top_up()
-    finally:
-        for fut in pending:
-            fut.cancel()
 
 
 def assemble(grid: Grid, tasks: Iterable[Task], results: dict[str, pd.DataFrame]) -> pd.DataFrame:
