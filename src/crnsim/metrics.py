@@ -102,7 +102,7 @@ TrackRows = namedtuple("TrackRows", "period ids pos age")
 
 
 @njit
-def _track_errors(
+def track_errors(
     period_cpi: IntArray, rows: Any, truth: Any, threshold: float
 ) -> tuple[BoolArray, FloatArray, FloatArray]:  # pragma: no cover - compiled
     """For each recorded (period, track) row: whether its target is live then, and the
@@ -146,7 +146,7 @@ def build_tables(
     t = np.arange(1, u + 1)
     ids, period, age = raw.track_id, raw.track_period, raw.track_age
     truth_arrays = truth.arrays
-    live, err, sums = _track_errors(
+    live, err, sums = track_errors(
         raw.cpi, TrackRows(period, ids, raw.track_pos, age), truth_arrays, SUMMARY_THRESHOLD
     )  # sums per period: tracks, live ones, Σ age, Σ error, live ones under 5 m
     lid, lperiod, err = ids[live], period[live], err[live]

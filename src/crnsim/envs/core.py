@@ -42,7 +42,6 @@ from crnsim.envs.rewards import (
     REWARDS,
     PeriodScorer,
     StepReports,
-    period_summary,
     reward_of,
 )
 
@@ -68,7 +67,6 @@ __all__ = [
     "check_scenario",
     "node_features",
     "observation",
-    "period_summary",
     "policy_rng",
     "reward_of",
     "to_action",
