@@ -64,6 +64,7 @@ class Episode:
             sc, _Outside(), rng["policy"], self.stage.tracks, self.truth.n_targets, self.n_periods
         )
         self.run.name = name
+        self.run.keep_reports = True  # reports(): what the last period's nodes sent
         self._views: Generator[View, Any, None] | None = None
         self.period = -1  # 0-based index of the period whose view is out
 

@@ -350,6 +350,9 @@ class FCRun:
             n_periods, width, sc.n_nodes, min(n_periods, 1 << 14) * per_period
         )
         self.observe = active_hook(policy, "observe")  # None: nothing to call after a period
+        #: Keep each period's reports in ``last_reports`` even without an ``observe`` hook
+        #: (an environment passes them on); else a policy without one skips the copies.
+        self.keep_reports = False
         self.last_reports: Reports | None = None
 
     def advance(self, block: NodeBlock) -> None:
@@ -445,6 +448,8 @@ class FCRun:
 
     def _observe(self, i: int, rep: Any) -> None:
         """Keep period ``i``'s reports (``last_reports``) and pass them to ``observe``."""
+        if self.observe is None and not self.keep_reports:
+            return
         n = int(rep.n[0])
         self.last_reports = Reports(
             t=i + 1,
@@ -474,7 +479,7 @@ def selection(selected: Any, capacity: int, name: str) -> IntArray:
     record must keep what it answered each time.
     """
     arr = np.asarray(selected)
-    if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+    if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):  # signed or unsigned ints
         raise RuntimeError(f"{name}.select must return a 1-D array of integers, got {arr!r}")
     if arr.size != capacity:
         raise RuntimeError(f"{name}.select returned {arr.size} nodes, expected capacity {capacity}")
