@@ -37,6 +37,7 @@ from crnsim.policies.random import Random
 from crnsim.policies.round_robin import RoundRobin
 from crnsim.policies.ucb import UCB
 from crnsim.scenario import Scenario
+from crnsim.targets import Truth
 
 IntArray = npt.NDArray[np.intp]
 
@@ -69,8 +70,7 @@ F_DELTA, F_ETA, F_CAP, F_CAPACITY, F_THRESHOLD, F_MISS = range(8, 14)
 #: distributed); the truth (oracle only; empty otherwise).
 Kernel = namedtuple(
     "Kernel",
-    "code fparams method counts means next_node uniforms theta wrong_for "
-    "truth_first truth_last truth_rows truth_pos",
+    "code fparams method counts means next_node uniforms theta wrong_for truth",
 )
 
 
@@ -93,7 +93,7 @@ def compiled_kernel(policy: Any, sc: Scenario, n_tracks: int = 0, truth: Any = N
     kind = type(policy)
     wrong_for = np.zeros(0)
     empty_i, empty_f = np.zeros(0, dtype=np.intp), np.zeros((0, 2))
-    t_first, t_last, t_rows, t_pos = empty_i, empty_i, empty_i, empty_f
+    truth_arrays = Truth(empty_i, empty_i, empty_i, empty_f)
     if kind is AoI:
         if policy.method == "coverage" and not aoi.enumerable(m, sc.n_selected):
             return None
@@ -122,8 +122,12 @@ def compiled_kernel(policy: Any, sc: Scenario, n_tracks: int = 0, truth: Any = N
         if truth is None:
             raise ConfigError("policy 'oracle' needs the truth: run it through crnsim.simulate")
         code = Code.ORACLE
-        t_first, t_last = truth.first.astype(np.intp), truth.last.astype(np.intp)
-        t_rows, t_pos = truth.rows_start.astype(np.intp), truth.position
+        truth_arrays = Truth(
+            truth.first.astype(np.intp),
+            truth.last.astype(np.intp),
+            truth.rows_start.astype(np.intp),
+            truth.position,
+        )
     elif kind is DistRandom or kind is AoII:
         policy.validate()
         code = Code.DIST_RANDOM if kind is DistRandom else Code.AOII
@@ -134,7 +138,7 @@ def compiled_kernel(policy: Any, sc: Scenario, n_tracks: int = 0, truth: Any = N
         return None
     return Kernel(int(code), fp, method, np.zeros(m, dtype=np.intp), np.zeros(m),
                   np.zeros(1, dtype=np.intp), np.zeros((0, m)), np.ones(m), wrong_for,
-                  t_first, t_last, t_rows, t_pos)  # fmt: skip
+                  truth_arrays)  # fmt: skip
 
 
 #: One block of the node stage as the kernels take it, plus each node track's description.
@@ -170,17 +174,14 @@ def _select(
         if pk.code == Code.DIST_RANDOM:
             n = distributed.random_into(u[:m], pk.fparams[F_DELTA], sel)
         else:
-            n = distributed.aoii_into(fc, sn.offsets[p], sn.offsets[p + 1], sn.track, sn.state,
-                                      sn.node_of, sn.target_of, pk.wrong_for, pk.theta, u[:m],
+            n = distributed.aoii_into(fc, sn, p, pk.wrong_for, pk.theta, u[:m],
                                       pk.fparams[F_THRESHOLD], sel)  # fmt: skip
         if pk.fparams[F_CAP] != 0.0:
             n = distributed.cap_into(sel, n, n_sel, u[m:])
         return n
     if pk.code == Code.ORACLE:
-        oracle.select_into(fc, cpi, sn.offsets[p], sn.offsets[p + 1], sn.track, sn.node_of,
-                           sn.target_of, pk.truth_first, pk.truth_last, pk.truth_rows,
-                           pk.truth_pos, pk.fparams[F_MISS], available, pk.fparams[F_ALPHA],
-                           sel[:n_sel])  # fmt: skip
+        oracle.select_into(fc, cpi, sn, p, pk.truth, pk.fparams[F_MISS], available,
+                           pk.fparams[F_ALPHA], sel[:n_sel])  # fmt: skip
         return n_sel
     sel = sel[:n_sel]
     if pk.code == Code.AOI:

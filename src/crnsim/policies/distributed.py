@@ -50,12 +50,8 @@ def random_into(u: FloatArray, delta: float, out: IntArray) -> int:  # pragma: n
 @njit
 def aoii_into(
     fc: Any,
-    lo: int,
-    hi: int,
-    snap_track: IntArray,
-    snap_state: FloatArray,
-    node_of: IntArray,
-    target_of: IntArray,
+    sn: Any,
+    p: int,
     wrong_for: FloatArray,
     theta: FloatArray,
     u: FloatArray,
@@ -64,9 +60,12 @@ def aoii_into(
 ) -> int:  # pragma: no cover - compiled
     """The nodes that push this period into ``out``, ascending; returns how many.
 
-    ``wrong_for`` (P,) is s_kj per node track, updated in place; the snapshot rows
-    ``lo … hi − 1`` are the tracks the nodes hold now; ``fc`` holds the broadcast estimates.
+    ``wrong_for`` (P,) is s_kj per node track, updated in place; period ``p``'s snapshot
+    rows of ``sn`` (``crnsim.engine.loop.Snapshots``) are the tracks the nodes hold now;
+    ``fc`` holds the broadcast estimates.
     """
+    lo, hi = sn.offsets[p], sn.offsets[p + 1]
+    snap_track, snap_state, node_of, target_of = sn.track, sn.state, sn.node_of, sn.target_of
     m = theta.shape[0]
     worst = np.zeros(m)
     for r in range(lo, hi):

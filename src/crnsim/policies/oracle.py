@@ -18,7 +18,7 @@ import numpy as np
 
 from crnsim.engine.jit import njit
 from crnsim.errors import ConfigError
-from crnsim.policies.base import BasePolicy, BoolArray, FloatArray, IntArray
+from crnsim.policies.base import BasePolicy, BoolArray, IntArray
 from crnsim.policies.solvers import _fill
 
 if TYPE_CHECKING:
@@ -29,22 +29,20 @@ if TYPE_CHECKING:
 def select_into(
     fc: Any,
     cpi: int,
-    lo: int,
-    hi: int,
-    snap_track: IntArray,
-    node_of: IntArray,
-    target_of: IntArray,
-    first: IntArray,
-    last: IntArray,
-    rows_start: IntArray,
-    position: FloatArray,
+    sn: Any,
+    p: int,
+    truth: Any,
     miss: float,
     available: BoolArray,
     alpha: float,
     out: IntArray,
 ) -> None:  # pragma: no cover - compiled
-    """The greedy truth-aware choice into ``out``; snapshot rows ``lo … hi − 1`` are the
-    node tracks held now."""
+    """The greedy truth-aware choice into ``out``. The node tracks held now are period
+    ``p``'s snapshot rows of ``sn`` (``crnsim.engine.loop.Snapshots``); ``truth`` is the
+    ground truth's :class:`~crnsim.targets.Truth`."""
+    lo, hi = sn.offsets[p], sn.offsets[p + 1]
+    snap_track, node_of, target_of = sn.track, sn.node_of, sn.target_of
+    first, last, rows_start, position = truth.first, truth.last, truth.rows_start, truth.position
     m = available.shape[0]
     n = out.shape[0]
     nw = np.empty(m)
