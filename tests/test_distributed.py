@@ -168,6 +168,11 @@ def test_workers_with_other_versions_are_refused():
     old = {**here, "crnsim": "0.0.1"}
     with pytest.raises(ConfigError, match=r"worker tcp://b:1 has crnsim 0\.0\.1"):
         crn_dask.check_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": old}), "tcp://s:1")
+    edited = {**here, "crnsim source": "0" * 16}  # the same version number, other code
+    with pytest.raises(
+        ConfigError, match=r"worker tcp://a:1 has crnsim 0\.1\.0, crnsim source 0{16}"
+    ):
+        crn_dask.check_workers(FakeClient({"tcp://a:1": edited}), "tcp://s:1")
     missing = ModuleNotFoundError("No module named 'crnsim'")
     with pytest.raises(ConfigError, match="worker tcp://a:1 cannot run crnsim"):
         crn_dask.check_workers(FakeClient({"tcp://a:1": missing}), "tcp://s:1")

@@ -377,6 +377,12 @@ def test_a_resume_across_versions_is_refused(tmp_path, monkeypatch):
     monkeypatch.setattr(np, "__version__", "1.0.0")
     with pytest.raises(ConfigError, match="different grid, seed or version"):
         run_grid(small_grid(), out=tmp_path, workers=1, progress=False, resume=True)
+    # An edited crnsim that keeps its version number is another version too: its results
+    # may differ (the source hash counts, as it keys the compiled code).
+    monkeypatch.undo()
+    monkeypatch.setattr("crnsim.experiments.grid.source_digest", lambda: "0" * 16)
+    with pytest.raises(ConfigError, match="different grid, seed or version"):
+        run_grid(small_grid(), out=tmp_path, workers=1, progress=False, resume=True)
 
 
 def test_a_damaged_task_file_is_computed_again(tmp_path):

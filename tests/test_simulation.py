@@ -194,3 +194,24 @@ def test_error_ecdf_is_the_mean_over_periods_of_each_periods_fraction(rows, thre
     got = error_ecdf(errors, x)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     assert got[-2] == 0.0 and got[-1] == 1.0
+
+
+class Spawner:
+    """A user policy that draws from a child of its stream (Generator.spawn advances the
+    stream's SeedSequence): two members of a group must not share it."""
+
+    name = "spawner"
+
+    def select(self, view, rng):
+        child = rng.spawn(1)[0]
+        return child.permutation(view.n_nodes)[: view.capacity]
+
+
+def test_members_of_a_group_do_not_share_their_policy_streams_seed():
+    from crnsim.simulation import simulate_group
+
+    a, b = crnsim.Scenario(n_cpi=300), crnsim.Scenario(n_cpi=300, capacity=3)
+    group = simulate_group([a, b], [Spawner(), Spawner()], 7)
+    for sc, got in zip((a, b), group, strict=True):
+        alone = crnsim.simulate(sc, Spawner(), seed=7)
+        assert got.periods.equals(alone.periods)

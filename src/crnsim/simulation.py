@@ -9,6 +9,7 @@ the capacity, so for one seed every policy faces the same targets and the same m
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -209,7 +210,9 @@ def simulate_group(
     for sc, pol in prepared:
         if hasattr(pol, "reset"):
             pol.reset()
-        policy_rng = np.random.default_rng(seeds["policy"])  # each member its own copy
+        # Each member its own copy of the policy stream's seed: Generator.spawn advances
+        # its SeedSequence, which members must not share.
+        policy_rng = np.random.default_rng(copy.deepcopy(seeds["policy"]))
         runs.append(
             FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods, truth=truth)
         )

@@ -11,6 +11,7 @@ import math
 import os
 import platform
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -37,11 +38,12 @@ def mean_ci(values: npt.ArrayLike, axis: int = 0) -> tuple[np.ndarray, np.ndarra
 
     v = np.asarray(values, dtype=np.float64)
     n = np.sum(~np.isnan(v), axis=axis)
-    with np.errstate(invalid="ignore", divide="ignore"):  # no values: the mean is NaN
-        mean = np.nansum(v, axis=axis) / n
-    # The spread of one value is undefined: its interval is the mean itself (no warning).
-    sd = np.sqrt(np.nansum((v - np.expand_dims(mean, axis)) ** 2, axis=axis) / np.maximum(n - 1, 1))
-    sem = sd / np.sqrt(np.maximum(n, 1))
+    # The spread of one value is undefined: its interval is the mean itself, and numpy's
+    # warnings about it (and about empty columns) are not the user's concern.
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        mean = np.nanmean(v, axis=axis)
+        sem = np.nanstd(v, axis=axis, ddof=1) / np.sqrt(n)
     half = np.where(n > 1, stats.t.ppf(0.975, np.maximum(n - 1, 1)) * sem, 0.0)
     return mean, mean - half, mean + half
 

@@ -54,15 +54,26 @@ def cache_dir() -> str:
     reused, silently. Keying the folder by a hash of every source file of the package
     rules that out. The folder is below ``NUMBA_CACHE_DIR`` if set, else the user's cache.
     """
+    root = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "crnsim"
+    )
+    return os.path.join(root, "numba-" + source_digest())
+
+
+@cache
+def source_digest() -> str:
+    """A hash of every source file of the package (16 hex digits): what makes results.
+
+    It keys the compiled-code cache, and it is part of a grid's fingerprint and of what a
+    Dask worker must match, so that stored or remote results from other code (an upgrade,
+    or an edit that keeps the version number) are never mixed with this code's.
+    """
     package = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
-    root = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "crnsim"
-    )
-    return os.path.join(root, "numba-" + digest.hexdigest()[:16])
+    return digest.hexdigest()[:16]
 
 
 @contextmanager

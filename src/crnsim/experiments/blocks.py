@@ -163,11 +163,11 @@ def run_blocks(
         while size is not None and len(pending) < AHEAD_PER_WORKER * n_workers and send(size):
             pass
 
-    if size is None:
-        for _ in range(n_workers):
-            send(PROBE_TASKS, probe=True)
-    top_up()
-    try:
+    try:  # from the first send on: an error or an interrupt cancels what was sent
+        if size is None:
+            for _ in range(n_workers):
+                send(PROBE_TASKS, probe=True)
+        top_up()
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:

@@ -27,12 +27,18 @@ NEEDS_EXTRA = "--backend dask needs the extra: pip install 'crnsim[distributed]'
 
 
 def worker_versions() -> dict[str, str]:
-    """Versions of crnsim and numpy where this runs (results depend on both)."""
+    """Versions of crnsim (its number and the hash of its source) and numpy where this runs
+    (results depend on all three)."""
     import numpy
 
     import crnsim
+    from crnsim.engine.jit import source_digest
 
-    return {"crnsim": crnsim.__version__, "numpy": numpy.__version__}
+    return {
+        "crnsim": crnsim.__version__,
+        "crnsim source": source_digest(),
+        "numpy": numpy.__version__,
+    }
 
 
 def _import_distributed() -> Any:

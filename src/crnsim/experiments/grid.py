@@ -23,6 +23,7 @@ from typing import Any, overload
 import numpy as np
 
 from crnsim import __version__
+from crnsim.engine.jit import source_digest
 from crnsim.errors import ConfigError
 from crnsim.limits import MAX_SEED, check_seed
 from crnsim.policies import label, resolve
@@ -199,7 +200,9 @@ class Grid:
 
         Policies count by label and, for objects, classes and factories, by their pickled
         form (:func:`policy_digest`): an object's hyperparameters count, the code of a user's
-        class does not (as crnsim's own code counts by its version).
+        class does not. crnsim's own code counts by its version and by a hash of its
+        source (:func:`crnsim.engine.jit.source_digest`): results of an edited crnsim,
+        even one that keeps the version number, are never resumed into.
         """
         doc = {
             "base": self.base.model_dump(),
@@ -208,6 +211,7 @@ class Grid:
             "policies": self.digests(),
             "seed": self.seed,
             "version": __version__,
+            "source": source_digest(),
             "numpy": np.__version__,
         }
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[
