@@ -414,3 +414,23 @@ def test_aoi_journal_is_the_preset() -> None:
     assert (pol.index, pol.quality, pol.alpha, pol.beta, pol.gamma) == (
         "age-squared", 0.5, 0.1, 0.5, -0.2)  # fmt: skip
     assert resolve("aoi-journal:coverage").method == "coverage"
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 7), st.integers(0, 7)),
+        elements=st.one_of(st.floats(-5, 5), st.just(float("nan")), st.just(-math.inf)),
+    ),
+    st.data(),
+)
+def test_greedy_matching_never_repeats_a_node_even_on_nan_or_minus_inf(w, data):
+    # solve() refuses such weights; the compiled solver must still never pick an entry
+    # that is NaN or −∞ twice over (it used to pick node 0 again when only those were left).
+    from crnsim.policies.solvers import Method, solve_into
+
+    n = data.draw(st.integers(1, w.shape[0]))
+    out = np.full(n, -1, dtype=np.intp)
+    solve_into(int(Method.GREEDY_MATCHING), w, n, np.arange(w.shape[0], dtype=float), out)
+    assert sorted(set(out.tolist())) == sorted(out.tolist()) and out.min() >= 0

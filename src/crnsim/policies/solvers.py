@@ -200,14 +200,16 @@ def _greedy_matching(
     w: FloatArray, n: int, nw: FloatArray, out: IntArray
 ) -> None:  # pragma: no cover - compiled
     """Repeatedly the largest remaining W_kj (row-major first among ties); delete its row
-    and column; fill by node weight."""
+    and column; fill by node weight. Entries that are NaN or −∞ are never picked: when only
+    such entries remain, the rest is filled by node weight (no node twice)."""
     m, n_tracks = w.shape
     row_gone = np.zeros(m, dtype=np.bool_)
     col_gone = np.zeros(n_tracks, dtype=np.bool_)
     n_pick = min(n, n_tracks)
-    for c in range(n_pick):
+    chosen = 0
+    for _ in range(n_pick):
         best = -np.inf
-        bk, bj = 0, 0
+        bk, bj = -1, -1
         for k in range(m):
             if row_gone[k]:
                 continue
@@ -215,10 +217,13 @@ def _greedy_matching(
                 if w[k, j] > best and not col_gone[j]:
                     best = w[k, j]
                     bk, bj = k, j
-        out[c] = bk
+        if bk < 0:
+            break
+        out[chosen] = bk
+        chosen += 1
         row_gone[bk] = True
         col_gone[bj] = True
-    _fill(out, n_pick, n, nw)
+    _fill(out, chosen, n, nw)
 
 
 @njit
