@@ -17,8 +17,11 @@ IntArray = npt.NDArray[np.intp]
 def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
     """Minimum-cost assignment of every row of ``cost`` (r, s), r ≤ s, to a distinct
     column: the shortest-augmenting-path Hungarian algorithm with potentials, O(r² s).
-    Returns the column of each row."""
+    Returns the column of each row. NaN and +∞ costs count as worse, and −∞ as better, than
+    every finite one (:func:`_finite`), so the search always ends with distinct columns."""
     r, s = cost.shape
+    if not np.all(np.isfinite(cost)):
+        cost = _finite(cost)
     u = np.zeros(r + 1)
     v = np.zeros(s + 1)
     p = np.zeros(s + 1, dtype=np.intp)  # p[j]: row (1-based) assigned to column j
@@ -42,6 +45,12 @@ def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
                     if minv[j] < delta:
                         delta = minv[j]
                         j1 = j
+            if j1 == 0:  # no finite reduced cost left (NaN or ±inf costs): take the first
+                delta = 0.0  # free column, so that the search always ends
+                for j in range(1, s + 1):
+                    if not used[j]:
+                        j1 = j
+                        break
             for j in range(s + 1):
                 if used[j]:
                     u[p[j]] += delta
@@ -62,3 +71,25 @@ def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
         if p[j] > 0:
             col[p[j] - 1] = j - 1
     return col
+
+
+@njit
+def _finite(cost: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """``cost`` with NaN and +∞ replaced by one value above, and −∞ by one below, anything
+    an assignment of finite costs can add up to (the potentials stay finite)."""
+    lo, hi = 0.0, 0.0
+    seen = False
+    for x in cost.ravel():
+        if np.isfinite(x):
+            lo, hi = (x, x) if not seen else (min(lo, x), max(hi, x))
+            seen = True
+    span = (hi - lo + 1.0) * (cost.shape[0] + 1)
+    out = cost.copy()
+    for a in range(cost.shape[0]):
+        for b in range(cost.shape[1]):
+            x = cost[a, b]
+            if np.isnan(x) or x == np.inf:
+                out[a, b] = hi + span
+            elif x == -np.inf:
+                out[a, b] = lo - span
+    return out

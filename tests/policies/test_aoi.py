@@ -434,3 +434,26 @@ def test_greedy_matching_never_repeats_a_node_even_on_nan_or_minus_inf(w, data):
     out = np.full(n, -1, dtype=np.intp)
     solve_into(int(Method.GREEDY_MATCHING), w, n, np.arange(w.shape[0], dtype=float), out)
     assert sorted(set(out.tolist())) == sorted(out.tolist()) and out.min() >= 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    hnp.arrays(
+        np.float64,
+        st.tuples(st.integers(1, 5), st.integers(0, 3)).map(lambda rs: (rs[0], rs[0] + rs[1])),
+        elements=st.one_of(st.floats(-5, 5), st.sampled_from([float("nan"), math.inf, -math.inf])),
+    )
+)
+def test_the_assignment_is_optimal_on_finite_costs_and_ends_on_any(cost):
+    # NaN or infinite costs made the Hungarian search loop forever; now they count as worse
+    # (NaN, +inf) or better (−inf) than every finite cost, and the columns stay distinct.
+    from scipy.optimize import linear_sum_assignment
+
+    from crnsim.assignment import _assignment
+
+    col = _assignment(cost)
+    assert len(set(col.tolist())) == cost.shape[0] and col.min() >= 0
+    if np.isfinite(cost).all():
+        rows, cols = linear_sum_assignment(cost)
+        got = cost[np.arange(cost.shape[0]), col].sum()
+        assert got == pytest.approx(cost[rows, cols].sum(), abs=1e-9)
