@@ -43,6 +43,7 @@ from crnsim.experiments.runner import (
     grid_folder,
     resolve_backend,
     run_grid,
+    where_it_runs,
 )
 from crnsim.experiments.suite import (
     QUICK,
@@ -136,12 +137,7 @@ def run_compare(
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
     n_workers = None if scheduler is not None else workers or default_workers()
-    if scheduler is not None:
-        where = f"the Dask cluster at {scheduler}"
-    elif backend == "dask":
-        where = f"{n_workers} Dask worker{'s' if n_workers != 1 else ''}"
-    else:
-        where = f"{n_workers} worker{'s' if n_workers != 1 else ''}"
+    where = where_it_runs(backend, scheduler, n_workers)
     if on_start is not None:
         on_start(grid)
     counter = Counter()

@@ -69,6 +69,7 @@ __all__ = [  # the names this module always offered, wherever they live now
     "run_local",
     "run_task",
     "unfinished",
+    "where_it_runs",
 ]
 
 
@@ -175,6 +176,15 @@ def check_grid_memory(grid: Grid, n_workers: int) -> None:
 
 
 BACKENDS = ("local", "dask")
+
+
+def where_it_runs(backend: str, scheduler: str | None, n_workers: int | None) -> str:
+    """Where a grid's work runs, for a report: "2 workers", "1 Dask worker", "the Dask
+    cluster at tcp://…"."""
+    if scheduler is not None:
+        return f"the Dask cluster at {scheduler}"
+    kind = "Dask worker" if backend == "dask" else "worker"
+    return f"{n_workers} {kind}{'s' if n_workers != 1 else ''}"
 
 
 def resolve_backend(

@@ -386,32 +386,24 @@ def fig3_claims(df: pd.DataFrame | None) -> list[R.Claim]:
                 )
             )
 
-    others = [o for o in ("ucb", "random") if o in present]
-    if "aoi" not in present or not others:
-        out.append(R.untested(F3, c_best, "Needs ECDFs for AoI and another policy."))
-    else:
-        v, txt = _dominance(df, "aoi", others, better=True)
+    # The best and the worst policy of Fig. 3: its CI beyond each other's somewhere, on the
+    # wrong side nowhere.
+    for name, ref, rivals, claim, better in (
+        ("aoi", "AoI", ("ucb", "random"), c_best, True),
+        ("random", "random", ("aoi", "ucb"), c_worst, False),
+    ):
+        others = [o for o in rivals if o in present]
+        if name not in present or not others:
+            out.append(R.untested(F3, claim, f"Needs ECDFs for {ref} and another policy."))
+            continue
+        v, txt = _dominance(df, name, others, better=better)
+        side, other_side = ("above", "below") if better else ("below", "above")
         out.append(
             R.Claim(
                 F3,
-                c_best,
-                f"AoI {txt}. Holds if AoI's CI lies above each other policy's somewhere and "
-                "below nowhere; does not hold if above none.",
-                v,
-            )
-        )
-
-    others = [o for o in ("aoi", "ucb") if o in present]
-    if "random" not in present or not others:
-        out.append(R.untested(F3, c_worst, "Needs ECDFs for random and another policy."))
-    else:
-        v, txt = _dominance(df, "random", others, better=False)
-        out.append(
-            R.Claim(
-                F3,
-                c_worst,
-                f"Random {txt}. Holds if random's CI lies below each other policy's somewhere "
-                "and above nowhere; does not hold if below none.",
+                claim,
+                f"{ref[0].upper() + ref[1:]} {txt}. Holds if {ref}'s CI lies {side} each other "
+                f"policy's somewhere and {other_side} nowhere; does not hold if {side} none.",
                 v,
             )
         )

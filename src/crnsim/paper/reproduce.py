@@ -317,6 +317,7 @@ def _reproduce(
 ) -> dict[str, Any]:
     """:func:`run_reproduce` in a locked results folder; files go to ``folder.stage()``."""
     from crnsim.experiments import default_workers, resolve_backend
+    from crnsim.experiments.runner import where_it_runs
     from crnsim.io import write_parquet
     from crnsim.paper.claims import evaluate_claims
     from crnsim.paper.figures import plot_all
@@ -327,12 +328,7 @@ def _reproduce(
         runs = min(runs, QUICK["runs"])
     base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
     n_workers = None if scheduler is not None else min(workers or 10**9, default_workers())
-    if scheduler is not None:
-        where = f"the Dask cluster at {scheduler}"
-    elif backend == "dask":
-        where = f"{n_workers} Dask workers"
-    else:
-        where = f"{n_workers} workers"
+    where = where_it_runs(backend, scheduler, n_workers)
     t0 = time.perf_counter()
     table = run_grid(
         paper_grid(base, runs, seed),
