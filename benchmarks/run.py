@@ -59,10 +59,12 @@ import sys
 import tempfile
 import textwrap
 import time
+from collections import namedtuple
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 
 import crnsim
@@ -70,8 +72,9 @@ from crnsim import kalman
 from crnsim import metrics as crn_metrics
 from crnsim.node_history import simulate_nodes
 from crnsim.nodes import NodeStage
-from crnsim.policies import AoI
+from crnsim.policies import AoI, KernelPolicy
 from crnsim.policies.aoi import METHODS, solve
+from crnsim.policies.compiled import Kernels
 from crnsim.policies.round_robin import RoundRobin
 from crnsim.simulation import run_fusion_center, simulate_network, streams
 from crnsim.targets import simulate_targets
@@ -90,6 +93,7 @@ GOALS = {
     "python_policy_ratio": 2.0,
     "policy_ratio": 2.0,
     "gospa_ratio": 1.30,
+    "compiled_user_ratio": 1.2,
 }
 #: Issue 9's notable variants, timed beside every name of ``crnsim.policies.available()``.
 POLICY_VARIANTS = [
@@ -725,8 +729,38 @@ class FirstAvailable:
 
 
 class PythonRoundRobin(RoundRobin):
-    """crnsim's round-robin, unchanged. Only the exact built-in classes run compiled, so this
-    subclass runs through the Python driver: its run must equal the built-in's."""
+    """crnsim's round-robin through the Python driver: a subclass that overrides ``select``
+    (with the same answers) runs as Python. Its run must equal the built-in's."""
+
+    def select(self, view: Any, rng: np.random.Generator) -> np.ndarray:
+        return super().select(view, rng)
+
+
+UserCycle = namedtuple("UserCycle", "next_node")
+
+
+@numba.njit
+def user_cycle_select(state, fc, prm, sn, p, t, available, out):  # type: ignore[no-untyped-def]
+    m = available.shape[0]
+    for c in range(out.shape[0]):
+        out[c] = (state.next_node[0] + c) % m
+    return out.shape[0]
+
+
+@numba.njit
+def user_cycle_observe(state, selected, reports):  # type: ignore[no-untyped-def]
+    if selected.shape[0] > 0:
+        state.next_node[0] = selected[selected.shape[0] - 1] + 1
+
+
+class CompiledUserRoundRobin(KernelPolicy):
+    """Round-robin as a user writes it with ``numba.njit`` (docs/custom-policies.md): the
+    engine compiles its loop around these kernels once per process. Goal: ≤ 1.2× the
+    built-in round-robin, with the same run."""
+
+    def kernels(self, setting: Any) -> Kernels:
+        state = UserCycle(np.zeros(1, dtype=np.intp))
+        return Kernels(user_cycle_select, user_cycle_observe, state, setting.scenario.capacity)
 
 
 def over_seeds(sc: Any, policy: Callable[[], Any], seeds: list[int], repeat: int):
@@ -911,6 +945,23 @@ def bench_targets(quick: bool, problems: list[str]) -> dict[str, Any]:
         "goal_ratio": GOALS["python_policy_ratio"],
     }
     res["python_policy"]["met"] = res["python_policy"]["ratio"] <= GOALS["python_policy_ratio"]
+    # (e) the same round-robin compiled by a user (issue 17: within 1.2× of the built-in).
+    crnsim.simulate(sc, CompiledUserRoundRobin(), seed=0)  # warm-up: compiles its loop
+    user = over_seeds(sc, CompiledUserRoundRobin, seeds, repeat)
+    ratio = median_of(user)[0] / rr_wall
+    u = crnsim.simulate(sc, CompiledUserRoundRobin(), seed=0)
+    r = crnsim.simulate(sc, "round-robin", seed=0)
+    same_user = all(getattr(u, n).equals(getattr(r, n)) for n in ("periods", "errors", "peaks"))
+    res["compiled_user_policy"] = {
+        "round_robin_s": rr_wall,
+        "user_round_robin_s": median_of(user)[0],
+        "ratio": ratio,
+        "goal_ratio": GOALS["compiled_user_ratio"],
+        "met": ratio <= GOALS["compiled_user_ratio"],
+        "equals_builtin": same_user,
+    }
+    if not same_user:
+        problems.append("the user's compiled round-robin differs from the built-in's run")
     # The Python-driven round-robin must be the built-in's run, and the trivial policy must
     # have selected what it says.
     a, b = (
@@ -978,8 +1029,17 @@ def print_report_targets(quick: bool, res: dict[str, Any], stages: dict[str, Any
             verdict(pp["met"]),
         ]
     )
+    cu = res["compiled_user_policy"]
+    rows.append(
+        [
+            "user's compiled round-robin ÷ built-in",
+            f"≤ {cu['goal_ratio']:.1f}×",
+            f"{cu['ratio']:.2f}×",
+            verdict(cu["met"]),
+        ]
+    )
     print_table(
-        "5. Targets of issue 8 (item 6)" + (" — reduced with --quick" if quick else ""),
+        "5. Targets of issues 8 and 17" + (" — reduced with --quick" if quick else ""),
         ["target", "goal", "measured", ""],
         rows,
     )
@@ -1028,6 +1088,12 @@ def print_report_targets(quick: bool, res: dict[str, Any], stages: dict[str, Any
         f"    round-robin driven from Python {1e3 * pp['python_round_robin_s']:.1f} ms "
         f"({pp['python_round_robin_ratio']:.2f}×),\n    its run "
         + ("equal to" if pp["python_round_robin_equals_builtin"] else "DIFFERENT from")
+        + " the built-in's."
+    )
+    print(
+        f"  Compiled user policy: round-robin written with numba.njit "
+        f"{1e3 * cu['user_round_robin_s']:.1f} ms\n    ({cu['ratio']:.2f}× the built-in), its run "
+        + ("equal to" if cu["equals_builtin"] else "DIFFERENT from")
         + " the built-in's."
     )
 

@@ -86,8 +86,13 @@ def key(spec: str, options: dict[str, Any], seed: int, python: bool) -> str:
 
 
 def as_python_policy(policy: Any) -> Any:
-    """The same policy as an instance of a subclass, which the engine runs as Python."""
-    sub = type(f"Py{type(policy).__name__}", (type(policy),), {})
+    """The same policy as an instance of a subclass that overrides ``select`` (with the
+    same answers), which the engine therefore runs through the Python driver."""
+
+    def select(self: Any, view: Any, rng: Any) -> Any:
+        return super(sub, self).select(view, rng)
+
+    sub = type(f"Py{type(policy).__name__}", (type(policy),), {"select": select})
     clone = sub.__new__(sub)
     clone.__dict__.update(policy.__dict__)
     return clone

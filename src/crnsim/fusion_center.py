@@ -20,9 +20,9 @@ import numpy as np
 import numpy.typing as npt
 
 from crnsim import kalman
+from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.engine.jit import njit
 from crnsim.fusion import CODES, fuse_groups
-from crnsim.policies.base import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]

@@ -5,7 +5,7 @@ import pytest
 
 import crnsim
 from crnsim.errors import ConfigError
-from crnsim.policies import AoII, DistRandom, Oracle, resolve
+from crnsim.policies import AoII, DistRandom, Oracle, compiled, resolve
 
 
 def test_dist_random_push_rates_are_the_budget():
@@ -55,17 +55,19 @@ def test_bad_distributed_options(spec, needle):
 
 
 @pytest.mark.parametrize("policy", [AoII(), DistRandom(), Oracle()])
-def test_engine_only_policies_refuse_a_view(policy):
-    from crnsim.policies.base import random_view
-
-    with pytest.raises(ConfigError, match="engine"):
-        policy.select(random_view(np.random.default_rng(0)), np.random.default_rng(0))
+def test_engine_only_policies_have_kernels_and_no_view_select(policy):
+    assert policy.select is None and compiled.runs_compiled(policy)
 
 
-def test_a_subclass_of_a_distributed_policy_is_refused_up_front():
-    sub = type("Mine", (AoII,), {})()
-    with pytest.raises(ConfigError, match="distributed"):
-        crnsim.simulate(crnsim.Scenario(n_cpi=50), sub, seed=0)
+def test_a_subclass_of_a_distributed_policy_runs_compiled_unless_it_overrides_a_hook():
+    sc = crnsim.Scenario(n_cpi=120)
+    same = type("Mine", (AoII,), {})()
+    assert crnsim.simulate(sc, same, seed=0).periods.equals(
+        crnsim.simulate(sc, AoII(), seed=0).periods
+    )
+    sub = type("Mine", (AoII,), {"observe": lambda self, reports: None})()
+    with pytest.raises(ConfigError, match=r"has no select.*and no compiled kernels"):
+        crnsim.simulate(sc, sub, seed=0)
 
 
 def test_the_oracle_uses_ground_truth_and_beats_feasible_policies_on_error():

@@ -33,6 +33,12 @@ def _load() -> tuple[Any, str | None]:
 
 _numba, IMPORT_ERROR = _load()
 
+#: What numba raises when it cannot compile a function for the arguments it was given (a
+#: user's kernel that does not type-check, say): an empty tuple without numba.
+COMPILE_ERRORS: tuple[type[Exception], ...] = (
+    (_numba.core.errors.NumbaError,) if _numba is not None else ()
+)
+
 #: Whether the steps are compiled (numba imported, and NUMBA_DISABLE_JIT not set).
 COMPILED = _numba is not None and os.environ.get("NUMBA_DISABLE_JIT", "0") in ("", "0")
 
@@ -87,18 +93,21 @@ def _cache_location() -> Any:
         config.CACHE_DIR = before
 
 
-def njit(fn: F | None = None, *, inline: bool = False) -> Any:
+def njit(fn: F | None = None, *, inline: bool = False, cache: bool = True) -> Any:
     """Compile ``fn`` with numba (cached on disk, no fastmath), or return it unchanged.
 
     ``inline=True`` inlines a small step into its callers (numba's ``inline="always"``).
     Without fastmath every compiled step does the arithmetic in the order written, so a
-    run's results do not depend on the machine's vector width.
+    run's results do not depend on the machine's vector width. ``cache=False`` keeps the
+    compiled code in memory only: for a function specialised on compiled functions passed
+    as arguments (numba cannot find those specialisations on disk again, and would add a
+    file to its cache for each process).
     """
     if fn is None:
-        return lambda f: njit(f, inline=inline)
+        return lambda f: njit(f, inline=inline, cache=cache)
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
     options = {"inline": "always"} if inline else {}
     with _cache_location():
-        return _numba.njit(cache=True, nogil=True, **options)(fn)
+        return _numba.njit(cache=cache, nogil=True, **options)(fn)

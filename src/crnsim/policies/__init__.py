@@ -10,13 +10,14 @@ from __future__ import annotations
 from typing import Any
 
 from crnsim.errors import ConfigError
-from crnsim.policies import aoi
+from crnsim.policies import aoi, compiled
 from crnsim.policies.aoi import AGES, METHODS, AoI, aoi_weights, solve
 from crnsim.policies.base import (
     NOT_VISIBLE,
     UNKNOWN,
     VISIBLE,
     BasePolicy,
+    KernelPolicy,
     Policy,
     PolicyError,
     Reports,
@@ -92,6 +93,7 @@ __all__ = [
     "DistRandom",
     "Full",
     "InfoGain",
+    "KernelPolicy",
     "Oracle",
     "Policy",
     "PolicyError",
@@ -103,6 +105,7 @@ __all__ = [
     "aoi_weights",
     "available",
     "check_policy",
+    "compiled",
     "label",
     "make_policy",
     "make_view",

@@ -16,13 +16,15 @@ then selected from ``W`` is the policy's ``method``: one of the interchangeable 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from enum import IntEnum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.errors import ConfigError
 from crnsim.policies.base import (
     NOT_VISIBLE,
@@ -32,6 +34,7 @@ from crnsim.policies.base import (
     FloatArray,
     IntArray,
 )
+from crnsim.policies.compiled import Kernels, Setting, fc_view, no_observe
 from crnsim.policies.solvers import (
     METHOD_CODES,
     METHODS,
@@ -207,6 +210,30 @@ def _finite_or_none(value: object, name: str) -> None:
         raise ConfigError(f"option {name!r} of policy 'aoi' must be a finite number, got {value!r}")
 
 
+#: The compiled state: (α, β, γ, age offset, index code, b) (6,) and the method's code (1,).
+State = namedtuple("State", "constants method")
+
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    m = available.shape[0]
+    ages, vis, var, _ = fc_view(fc, prm, sn, p, m, False)
+    w = np.empty((m, ages.shape[0]))
+    nw = np.empty(m)
+    c = st.constants
+    weights_into(available, ages, vis, var, c[0], c[1], c[2], c[3], int(c[4]), c[5],
+                 out.shape[0], w, nw)  # fmt: skip
+    solve_into(st.method[0], w, out.shape[0], nw, out)
+    return out.shape[0]
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
+
+
 class AoI(BasePolicy):
     """Track-sensitive Age-of-Information selection (the paper's policy) and its family.
 
@@ -298,6 +325,18 @@ class AoI(BasePolicy):
             gamma=gamma,
         )
         return _solve(weights, view.capacity, METHOD_CODES[self.method], node_weight)
+
+    def kernels(self, setting: Setting) -> Kernels | None:
+        """The compiled form; None (the Python driver) for exact coverage whose C-subsets
+        exceed the enumeration limit, which solves an integer program each period."""
+        sc = setting.scenario
+        if self.method == "coverage" and not enumerable(sc.n_nodes, sc.n_selected):
+            return None
+        self.validate()
+        constants = np.array([*self.constants(sc), 1.0 if self.age == "incremented" else 0.0,
+                              INDEX_CODES[self.index], float(self.quality)])  # fmt: skip
+        state = State(constants, np.array([METHOD_CODES[self.method]], dtype=np.intp))
+        return Kernels(select_kernel, no_observe, state, sc.n_selected, run=run)
 
 
 def journal(

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.policies.registry import format_value, registered_name
 
 if TYPE_CHECKING:
@@ -27,9 +28,6 @@ if TYPE_CHECKING:
 IntArray = npt.NDArray[np.intp]
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-
-#: Values of :attr:`View.visibility`.
-VISIBLE, UNKNOWN, NOT_VISIBLE = 1, 0, -1
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,6 +259,17 @@ class BasePolicy(abc.ABC):
         return f"{head}:{','.join(changed)}" if changed else head
 
 
+class KernelPolicy(BasePolicy):
+    """A base class for policies that run only as compiled kernels, with no
+    ``select(view, rng)``: a user's numba policy, the distributed policies (the nodes decide,
+    from node-side information no View carries) and the oracle (it needs the truth).
+
+    Subclasses define ``kernels(setting)`` (:mod:`crnsim.policies.compiled`).
+    """
+
+    select = None  # type: ignore[assignment]  # no View-based selection
+
+
 def active_hook(policy: object, hook: str) -> Any:
     """``policy``'s bound ``reset`` or ``observe``, or None if it has none or only inherits
     :class:`BasePolicy`'s no-op (so an engine need not build reports nobody reads)."""
@@ -346,19 +355,32 @@ def check_policy(policy: object, *, n_views: int = 20, seed: int = 0) -> None:
       the object); after each answer, ``observe`` gets consistent reports and must not
       change the array ``select`` returned;
     * if it has ``reset``, each run starts with it, and a run replayed after ``reset()``
-      gives the same answers (it forgets what it learned).
+      gives the same answers (it forgets what it learned);
+    * a policy with compiled kernels (``kernels(setting)``, :mod:`crnsim.policies.compiled`;
+      ``select`` is then optional) runs in the engine on networks of
+      :data:`KERNEL_NETWORKS` nodes, every selection checked there; the same seed gives the
+      same run; and if it also has ``select``, both drivers select the same nodes.
 
     The checks raise explicitly (no ``assert``), so they also run under ``python -O``.
     """
     name = type(policy).__name__
     select = getattr(policy, "select", None)
-    if not callable(select):
-        raise PolicyError(f"{name} has no select(view, rng) method")
+    compiled = callable(getattr(policy, "kernels", None))
+    if not callable(select) and not compiled:
+        raise PolicyError(f"{name} has no select(view, rng) method and no kernels(setting)")
     for attr, hook in misspelled_hooks(policy):
         raise PolicyError(
             f"{name}.{attr} looks like a misspelled {hook!r}: the engine calls only "
             f"{', '.join(HOOKS)}, so it would never run"
         )
+    if callable(select):
+        _check_select(policy, name, n_views, seed)
+    if compiled:
+        _check_kernels(policy, name, seed)
+
+
+def _check_select(policy: Any, name: str, n_views: int, seed: int) -> None:
+    """check_policy's checks of ``select(view, rng)`` on random views."""
     for hook, n_args, signature in (
         ("select", 2, "select(view, rng)"),
         ("reset", 0, "reset()"),
@@ -396,6 +418,44 @@ def check_policy(policy: object, *, n_views: int = 20, seed: int = 0) -> None:
                         f"{name} answered {b.tolist()} in update period {t} after reset(), "
                         f"{a.tolist()} before: reset() must forget what it learned"
                     )
+
+
+#: The networks (M, C) on which check_policy runs a compiled policy in the engine.
+KERNEL_NETWORKS = ((1, 1), (4, 2), (7, 7))
+
+
+def _check_kernels(policy: Any, name: str, seed: int) -> None:
+    """check_policy's checks of compiled kernels: runs in the engine on small networks,
+    each selection checked by the engine; the same seed gives the same run; a policy that
+    also has ``select(view, rng)`` selects the same nodes through both drivers."""
+    # Deferred: the engine sits above the policies (a check runs a policy in it).
+    from crnsim.policies.compiled import python_twin, runs_compiled
+    from crnsim.scenario import Scenario
+    from crnsim.simulation import simulate
+
+    both = callable(getattr(policy, "select", None)) and runs_compiled(policy)
+    for m, c in KERNEL_NETWORKS:
+        sc = Scenario(n_nodes=m, capacity=c, n_cpi=120)
+        runs = [copy.deepcopy(policy), copy.deepcopy(policy)]
+        if both:
+            runs.append(python_twin(policy))
+        got = []
+        for run in runs:
+            try:
+                got.append(simulate(sc, run, seed=seed).periods["selected"].tolist())
+            except RuntimeError as exc:
+                raise PolicyError(f"{name} (M={m}, C={c}): {exc}") from None
+        if got[0] != got[1]:
+            raise PolicyError(f"{name}'s compiled kernels are not deterministic given the seed")
+        if both:
+            pairs = enumerate(zip(got[0], got[2], strict=True), 1)  # the same periods
+            t = next((t for t, (a, b) in pairs if a != b), None)
+            if t is not None:
+                raise PolicyError(
+                    f"{name}'s kernels and its select(view, rng) disagree (M={m}, C={c}, update"
+                    f" period {t}): {got[0][(t or 1) - 1]} compiled, {got[2][(t or 1) - 1]} "
+                    "from select"
+                )
 
 
 def _episode(

@@ -15,23 +15,24 @@ after every period (the downlink is free).
 
 Overflow (``overflow``): ``accept`` (default) — the FC takes every push, the load varies
 around C; ``cap`` — the FC keeps C pushes chosen uniformly at random, the others count as
-not sent. Both run only in the compiled engine: a node's decision uses node-side
-information (its own tracks, the FC's broadcast) that no View carries.
+not sent. Both run only as compiled kernels: a node's decision uses node-side information
+(its own tracks, the FC's broadcast) that no View carries, so they have no
+``select(view, rng)``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from collections import namedtuple
+from typing import Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.errors import ConfigError
-from crnsim.policies.base import BasePolicy, FloatArray, IntArray
-
-if TYPE_CHECKING:
-    from crnsim.policies.base import View
+from crnsim.policies.base import FloatArray, IntArray, KernelPolicy
+from crnsim.policies.compiled import Kernels, Setting, no_observe
 
 OVERFLOWS = ("accept", "cap")
 
@@ -115,8 +116,61 @@ def adapt(
         theta[k] = max(1.0, theta[k] + eta * (x[k] - delta))
 
 
-class _Distributed(BasePolicy):
-    """What the distributed policies share: the overflow rule, and no View-based select."""
+#: The compiled state: (δ, η, 1.0 if cap, C, d_I) (5,); AoII's θ_k (M,) and s_kj per node
+#: track (P,); the block's uniforms (periods, 2M): per node whether to push, then its
+#: place under a cap.
+State = namedtuple("State", "constants theta wrong_for uniforms")
+DELTA, ETA, CAP, CAPACITY, THRESHOLD = range(5)
+
+
+@njit
+def _capped(st: Any, p: int, n: int, out: IntArray) -> int:
+    if st.constants[CAP] != 0.0:
+        m = st.theta.shape[0]
+        return cap_into(out, n, int(st.constants[CAPACITY]), st.uniforms[p, m:])
+    return n
+
+
+@njit
+def random_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    m = available.shape[0]
+    return _capped(st, p, random_into(st.uniforms[p, :m], st.constants[DELTA], out), out)
+
+
+@njit
+def aoii_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                out: IntArray) -> int:  # fmt: skip
+    m = available.shape[0]
+    n = aoii_into(fc, sn, p, st.wrong_for, st.theta, st.uniforms[p, :m],
+                  st.constants[THRESHOLD], out)  # fmt: skip
+    return _capped(st, p, n, out)
+
+
+@njit
+def adapt_kernel(st: Any, selected: IntArray, reports: Any) -> None:
+    adapt(st.theta, selected, st.constants[DELTA], st.constants[ETA])
+
+
+@njit
+def run_random(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+               status: Any) -> int:  # fmt: skip
+    return run_periods(random_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
+
+
+@njit
+def run_aoii(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+             status: Any) -> int:  # fmt: skip
+    return run_periods(aoii_kernel, adapt_kernel, st, fc, prm, sn, rec, rep, first, p, status)
+
+
+def draw_block(st: Any, rng: np.random.Generator, n_periods: int) -> Any:
+    """The block's uniforms, (periods, 2M), from the policy stream."""
+    return st._replace(uniforms=rng.random((n_periods, 2 * st.theta.shape[0])))
+
+
+class _Distributed(KernelPolicy):
+    """What the distributed policies share: the overflow rule and the compiled state."""
 
     #: The FC does not select; nodes push (the engine reads this).
     distributed = True
@@ -130,16 +184,23 @@ class _Distributed(BasePolicy):
                 f"unknown overflow {self.overflow!r} (choose from {', '.join(OVERFLOWS)})"
             )
 
-    def select(self, view: View, rng: np.random.Generator) -> IntArray:
-        """Refused: the nodes decide, from node-side information no View carries."""
-        raise ConfigError(
-            f"policy {self.name!r} is distributed (the nodes decide when to push) and runs only "
-            "in crnsim's engine, not from a View"
-        )
+    def _state(self, setting: Setting, eta: float, n_tracks: int) -> Any:
+        self.validate()
+        sc = setting.scenario
+        m = sc.n_nodes
+        constants = np.array([sc.n_selected / m, eta, 1.0 if self.overflow == "cap" else 0.0,
+                              sc.n_selected, sc.flag_threshold])  # fmt: skip
+        return State(constants, np.ones(m), np.zeros(n_tracks), np.zeros((0, 2 * m)))
 
 
 class DistRandom(_Distributed):
     """Each node pushes with probability δ = C/M per update period."""
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form; K[t] may hold up to M nodes."""
+        state = self._state(setting, 0.0, 0)
+        return Kernels(random_kernel, no_observe, state, setting.scenario.n_nodes,
+                       block=draw_block, run=run_random)  # fmt: skip
 
 
 class AoII(_Distributed):
@@ -161,3 +222,9 @@ class AoII(_Distributed):
         e = self.eta
         if isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) or e <= 0:
             raise ConfigError(f"option 'eta' of policy 'aoii' must be a number > 0, got {e!r}")
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form; K[t] may hold up to M nodes."""
+        state = self._state(setting, float(self.eta), setting.n_node_tracks)
+        return Kernels(aoii_kernel, adapt_kernel, state, setting.scenario.n_nodes,
+                       block=draw_block, run=run_aoii)  # fmt: skip

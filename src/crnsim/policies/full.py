@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.policies.base import BasePolicy, BoolArray, IntArray
+from crnsim.policies.compiled import Kernels, Setting, no_observe
 
 if TYPE_CHECKING:
     from crnsim.policies.base import View
@@ -27,6 +29,19 @@ def select_into(available: BoolArray, out: IntArray) -> None:  # pragma: no cove
             if c < out.shape[0] and available[k] == want:
                 out[c] = k
                 c += 1
+
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    select_into(available, out)
+    return out.shape[0]
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
 
 
 class Full(BasePolicy):
@@ -50,3 +65,7 @@ class Full(BasePolicy):
         out = np.empty(view.capacity, dtype=np.intp)
         select_into(np.ascontiguousarray(view.available, dtype=np.bool_), out)
         return out
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form (no state)."""
+        return Kernels(select_kernel, no_observe, (0,), setting.scenario.n_selected, run=run)

@@ -17,12 +17,15 @@ methods do. Ties go to the available node, then to the lowest index.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections import namedtuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.policies.base import NOT_VISIBLE, VISIBLE, BasePolicy, BoolArray, FloatArray, IntArray
+from crnsim.policies.compiled import Kernels, Setting, fc_view, no_observe
 from crnsim.policies.solvers import _fill
 
 if TYPE_CHECKING:
@@ -112,6 +115,24 @@ def gain(view: View, selected: IntArray) -> float:
     return float(np.log1p(np.asarray(view.track_variance) * total).sum())
 
 
+#: The compiled state: (α, p_o / E[σ]) (2,).
+State = namedtuple("State", "constants")
+
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    _, vis, var, s_j = fc_view(fc, prm, sn, p, available.shape[0], True)
+    select_into(available, vis, var, s_j, st.constants[0], st.constants[1], out)
+    return out.shape[0]
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
+
+
 class InfoGain(BasePolicy):
     """Greedy expected-information selection (see the module doc); no hyperparameters."""
 
@@ -134,3 +155,9 @@ class InfoGain(BasePolicy):
             out,
         )
         return out
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form."""
+        sc = setting.scenario
+        state = State(np.array([float(sc.alpha), unknown_precision(sc)]))
+        return Kernels(select_kernel, no_observe, state, sc.n_selected, run=run)

@@ -6,23 +6,25 @@ node, of e_j; a target the FC has no track of counts e_j = L/2. It shows how muc
 feasible policies leave. Results and reports mark it "uses ground truth".
 
 It needs the truth, which no :class:`~crnsim.policies.View` carries, so it runs only in the
-compiled engine (``crnsim.simulate(..., "oracle")``); its ``select`` refuses a View.
+compiled engine (``crnsim.simulate(..., "oracle")``): it has compiled kernels and no
+``select(view, rng)``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from collections import namedtuple
+from typing import Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.errors import ConfigError
-from crnsim.policies.base import BasePolicy, BoolArray, IntArray
+from crnsim.policies.base import BoolArray, IntArray, KernelPolicy
+from crnsim.policies.compiled import Kernels, Setting, no_observe
 from crnsim.policies.solvers import _fill
-
-if TYPE_CHECKING:
-    from crnsim.policies.base import View
+from crnsim.targets import Truth
 
 
 @njit
@@ -85,15 +87,40 @@ def select_into(
     _fill(out, c, n, nw)
 
 
-class Oracle(BasePolicy):
-    """The ground-truth reference (see the module doc); no hyperparameters."""
+#: The compiled state: the ground truth and (L/2 for a missed target, α) (2,).
+State = namedtuple("State", "truth constants")
 
-    #: Marks results and reports: this policy is not feasible.
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    select_into(fc, sn.cpis[p], sn, p, st.truth, st.constants[0], available, st.constants[1],
+                out)  # fmt: skip
+    return out.shape[0]
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
+
+
+class Oracle(KernelPolicy):
+    """The ground-truth reference (see the module doc); no hyperparameters.
+
+    It has no ``select(view, rng)``: the truth it needs is in no View. The engine gives it
+    the truth (``uses_ground_truth``) and runs its compiled kernels.
+    """
+
+    #: Marks results and reports: this policy is not feasible; the engine gives it the truth.
     uses_ground_truth = True
 
-    def select(self, view: View, rng: np.random.Generator) -> IntArray:
-        """Refused: the oracle needs the truth, which a View does not carry."""
-        raise ConfigError(
-            "policy 'oracle' uses ground truth and runs only in crnsim's engine "
-            "(crnsim.simulate, run_grid, sweep, compare), not from a View"
-        )
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form, with the run's ground truth."""
+        truth, sc = setting.truth, setting.scenario
+        if truth is None:
+            raise ConfigError("policy 'oracle' needs the truth: run it through crnsim.simulate")
+        arrays = Truth(truth.first.astype(np.intp), truth.last.astype(np.intp),
+                       truth.rows_start.astype(np.intp), truth.position)  # fmt: skip
+        state = State(arrays, np.array([sc.region_size / 2.0, float(sc.alpha)]))
+        return Kernels(select_kernel, no_observe, state, sc.n_selected, run=run)

@@ -274,10 +274,13 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
 
 
 def check_is_policy(policy: Any, label: str) -> Any:
-    """Raise ConfigError naming ``label`` unless ``policy`` has a ``select`` method; validate."""
-    if isinstance(policy, type) or not callable(getattr(policy, "select", None)):
+    """Raise ConfigError naming ``label`` unless ``policy`` has a ``select`` method or
+    compiled kernels (``kernels(setting)``, :mod:`crnsim.policies.compiled`); validate."""
+    runnable = any(callable(getattr(policy, hook, None)) for hook in ("select", "kernels"))
+    if isinstance(policy, type) or not runnable:
         raise ConfigError(
             f"policy {label!r}: {type(policy).__name__} object has no select(view, rng) method"
+            " and no kernels(setting)"
         )
     validate = getattr(policy, "validate", None)
     if callable(validate):

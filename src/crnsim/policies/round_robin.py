@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections import namedtuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.policies.base import BasePolicy, IntArray
+from crnsim.policies.compiled import Kernels, Setting
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
@@ -18,6 +21,30 @@ def select_into(start: int, n_nodes: int, out: IntArray) -> None:  # pragma: no 
     """The ``out.size`` nodes from ``start`` on, cyclically."""
     for c in range(out.shape[0]):
         out[c] = (start + c) % n_nodes
+
+
+#: The compiled state: the node the next selection starts from, (1,).
+State = namedtuple("State", "next_node")
+
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    m = available.shape[0]
+    select_into(st.next_node[0] % m, m, out)
+    return out.shape[0]
+
+
+@njit
+def observe_kernel(st: Any, selected: IntArray, reports: Any) -> None:
+    if selected.shape[0] > 0:
+        st.next_node[0] = selected[selected.shape[0] - 1] + 1
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, observe_kernel, st, fc, prm, sn, rec, rep, first, p, status)
 
 
 class RoundRobin(BasePolicy):
@@ -57,3 +84,12 @@ class RoundRobin(BasePolicy):
         """Advance the cycle past the last node selected in this update period."""
         if reports.selected.size:
             self.next_ = int(reports.selected[-1]) + 1
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form: the cycle's next node in the state, written back after."""
+        state = State(np.array([getattr(self, "next_", 0)], dtype=np.intp))
+        return Kernels(select_kernel, observe_kernel, state, setting.scenario.n_selected,
+                       finish=self._learned, run=run)  # fmt: skip
+
+    def _learned(self, st: Any) -> None:
+        self.next_ = int(st.next_node[0])

@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import TYPE_CHECKING
+from collections import namedtuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crnsim.engine.jit import njit
+from crnsim.engine.periods import run_periods
 from crnsim.errors import ConfigError
 from crnsim.policies.base import BasePolicy, BoolArray, FloatArray, IntArray
+from crnsim.policies.compiled import Kernels, Setting
 
 if TYPE_CHECKING:
     from crnsim.policies.base import Reports, View
@@ -101,6 +104,30 @@ def observe_into(
             reward = total[k] / n_tracks if n_tracks > 0 else 0.0
         counts[k] += 1
         means[k] += (reward - means[k]) / counts[k]
+
+
+#: The compiled state: n_k (M,), μ_k (M,), and (c, 1.0 if reward is "mean") (2,).
+State = namedtuple("State", "counts means options")
+
+
+@njit
+def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
+                  out: IntArray) -> int:  # fmt: skip
+    select_into(available, st.counts, st.means, t, st.options[0], out)
+    return out.shape[0]
+
+
+@njit
+def observe_kernel(st: Any, selected: IntArray, rep: Any) -> None:
+    n = rep.n[0]
+    observe_into(st.counts, st.means, selected, rep.node[:n], rep.variance[:n], rep.n[1],
+                 st.options[1] != 0.0)  # fmt: skip
+
+
+@njit
+def run(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
+        status: Any) -> int:  # fmt: skip
+    return run_periods(select_kernel, observe_kernel, st, fc, prm, sn, rec, rep, first, p, status)
 
 
 class UCB(BasePolicy):
@@ -188,3 +215,15 @@ class UCB(BasePolicy):
             int(reports.n_tracks),
             self.reward == "mean",
         )
+
+    def kernels(self, setting: Setting) -> Kernels:
+        """The compiled form: fresh counts and means, written back to the object after."""
+        self.validate()
+        m = setting.scenario.n_nodes
+        options = np.array([float(self.c), 1.0 if self.reward == "mean" else 0.0])
+        state = State(np.zeros(m, dtype=np.intp), np.zeros(m), options)
+        return Kernels(select_kernel, observe_kernel, state, setting.scenario.n_selected,
+                       finish=self._learned, run=run)  # fmt: skip
+
+    def _learned(self, st: Any) -> None:
+        self.counts_, self.mean_reward_ = st.counts, st.means
