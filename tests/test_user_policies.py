@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from typer.testing import CliRunner
@@ -18,7 +20,18 @@ import crnsim
 from crnsim.cli import app
 from crnsim.errors import ConfigError
 from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
-from crnsim.policies import UCB
+from crnsim.policies import (
+    UCB,
+    AoI,
+    AoII,
+    DistRandom,
+    KernelPolicy,
+    Oracle,
+    PolicyError,
+    check_policy,
+    compiled,
+)
+from crnsim.policies.registry import resolve
 from tests.policies import user_policies
 
 USER_MODULE = Path(user_policies.__file__)
@@ -207,3 +220,93 @@ def test_the_option_sugar_of_crnsim_run(tmp_path: Path) -> None:
     aoi = policy_from_options("aoi:coverage", age="incremented")
     assert aoi.name == "aoi:method=coverage,age=incremented"
     assert policy_from_options("aoi", method="additive").name == "aoi:method=additive"
+
+
+# --- A user's compiled policy (numba kernels) -------------------------------------------------
+
+
+def test_a_users_compiled_cycle_runs_compiled_and_equals_the_built_in(mymod) -> None:
+    """Bit for bit the built-in round-robin's tables, through the compiled loop (the engine
+    takes the user's kernels; it does not fall back to the Python driver)."""
+    policy = mymod.CompiledCycle()
+    assert compiled.runs_compiled(policy) and not callable(getattr(policy, "select", None))
+    for capacity, seed in ((2, 0), (5, 3)):
+        sc = crnsim.Scenario(n_cpi=300, capacity=capacity)
+        mine, built_in = crnsim.simulate(sc, policy, seed), crnsim.simulate(sc, "round-robin", seed)
+        for table in ("periods", "nodes", "errors"):
+            pd.testing.assert_frame_equal(getattr(mine, table), getattr(built_in, table))
+    k = compiled.kernels_of(policy, compiled.Setting(crnsim.Scenario(), 10))
+    assert k is not None and k.select is mymod.cycle_select and k.run is None
+
+
+def test_check_policy_runs_compiled_kernels_and_the_kernel_only_built_ins(mymod) -> None:
+    for policy in (mymod.CompiledCycle(), Oracle(), DistRandom(), AoII(), resolve("ucb")):
+        check_policy(policy)  # the distributed policies and the oracle have no select
+
+
+@pytest.mark.parametrize(
+    ("kind", "needle"),
+    [
+        ("repeat", "repeated nodes in update period 1"),
+        ("beyond", "a node outside [0, 15) in update period 1"),
+        ("many", "more nodes than its width (5)"),
+    ],
+)
+def test_a_broken_compiled_selection_is_one_clear_error(mymod, kind, needle) -> None:
+    with pytest.raises(RuntimeError, match=re.escape(needle)):
+        crnsim.simulate(crnsim.Scenario(n_cpi=100), mymod.BrokenKernels(kind), seed=0)
+    with pytest.raises(PolicyError, match="BrokenKernels"):
+        check_policy(mymod.BrokenKernels(kind))
+
+
+def test_kernels_that_do_not_compile_are_one_line_naming_the_cause(mymod) -> None:
+    with pytest.raises(ConfigError) as info:
+        crnsim.simulate(crnsim.Scenario(n_cpi=50), mymod.BrokenKernels("untyped"), seed=0)
+    message = str(info.value)
+    assert "\n" not in message and "\x1b" not in message
+    assert "BrokenKernels's compiled kernels do not compile" in message
+    assert "next_node" in message  # numba's own words on what is wrong
+
+
+def test_check_policy_finds_kernels_that_disagree_with_select(mymod) -> None:
+    with pytest.raises(PolicyError, match=r"kernels and its select\(view, rng\) disagree"):
+        check_policy(mymod.TwoFaced())
+
+
+def test_who_runs_compiled_a_subclass_that_overrides_a_hook_runs_as_python(mymod) -> None:
+    class Override(mymod.CompiledCycle):
+        def select(self, view, rng):
+            return np.arange(view.capacity)
+
+    class Extends(mymod.CompiledCycle):
+        def kernels(self, setting):
+            return super().kernels(setting)
+
+    assert not compiled.runs_compiled(Override()) and compiled.runs_compiled(Extends())
+
+    class Learns(AoI):  # a built-in whose subclass adds a hook: its kernels would miss it
+        def observe(self, reports):
+            pass
+
+    assert compiled.runs_compiled(AoI()) and not compiled.runs_compiled(Learns())
+    res = crnsim.simulate(crnsim.Scenario(n_cpi=60, capacity=2), Override(), seed=0)
+    assert all(list(s) == [0, 1] for s in res.periods["selected"])  # its select, not the cycle
+
+    class Wrong(KernelPolicy):
+        def kernels(self, setting):
+            return (mymod.cycle_select, mymod.cycle_observe)
+
+    with pytest.raises(ConfigError, match=r"must return crnsim\.policies\.compiled\.Kernels"):
+        crnsim.simulate(crnsim.Scenario(n_cpi=60), Wrong(), seed=0)
+
+
+def test_a_users_compiled_policy_from_the_cli_and_on_two_workers(mymod, tmp_path: Path) -> None:
+    res = crnsim_cli("run", "--policy", "mymod:CompiledCycle", "--n-cpi", "200", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    g = grid(["mymod:CompiledCycle", "round-robin"], runs=2)
+    serial = run_grid(g, workers=1, progress=False)
+    parallel = run_grid(g, workers=2, progress=False, block_tasks=1)
+    pd.testing.assert_frame_equal(serial, parallel)
+    mine = serial[serial.policy == "mymod:CompiledCycle"].drop(columns="policy")
+    built = serial[serial.policy == "round-robin"].drop(columns="policy")
+    pd.testing.assert_frame_equal(mine.reset_index(drop=True), built.reset_index(drop=True))

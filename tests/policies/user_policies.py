@@ -3,9 +3,13 @@ the tests that run them in a subprocess or on workers)."""
 
 from __future__ import annotations
 
+from collections import namedtuple
+
+import numba
 import numpy as np
 
-from crnsim.policies import BasePolicy
+from crnsim.policies import BasePolicy, KernelPolicy
+from crnsim.policies.compiled import Kernels, no_observe
 
 
 class FirstAvailable(BasePolicy):
@@ -48,3 +52,71 @@ class LeastPolledNoReset:
 
 #: A policy object, named by an import path.
 FIRST = FirstAvailable(skip=1)
+
+
+# A compiled policy as a user writes it: numba kernels and a state, no crnsim internals.
+# (The same code as docs/custom-policies.md's "A compiled policy".)
+Cycle = namedtuple("Cycle", "next_node")
+
+
+@numba.njit
+def cycle_select(state, fc, prm, sn, p, t, available, out):
+    m = available.shape[0]
+    for c in range(out.shape[0]):
+        out[c] = (state.next_node[0] + c) % m
+    return out.shape[0]
+
+
+@numba.njit
+def cycle_observe(state, selected, reports):
+    if selected.shape[0] > 0:
+        state.next_node[0] = selected[selected.shape[0] - 1] + 1
+
+
+class CompiledCycle(KernelPolicy):
+    """Round-robin, compiled by the user: C nodes in cyclic order per update period."""
+
+    def kernels(self, setting):
+        state = Cycle(np.zeros(1, dtype=np.intp))
+        return Kernels(cycle_select, cycle_observe, state, setting.scenario.capacity)
+
+
+@numba.njit
+def repeat_select(state, fc, prm, sn, p, t, available, out):
+    out[:] = 0  # the same node C times: the engine must refuse it
+    return out.shape[0]
+
+
+@numba.njit
+def beyond_select(state, fc, prm, sn, p, t, available, out):
+    out[0] = available.shape[0] + state[0]  # node M: out of range
+    return out.shape[0]
+
+
+@numba.njit
+def many_select(state, fc, prm, sn, p, t, available, out):
+    return out.shape[0] + 1  # more than its width
+
+
+class BrokenKernels(KernelPolicy):
+    """Compiled kernels that break the protocol, as ``kind`` says."""
+
+    def __init__(self, kind: str = "repeat") -> None:
+        self.kind = kind
+
+    def kernels(self, setting):
+        if self.kind == "untyped":  # a state without the field the kernel reads
+            return Kernels(cycle_select, cycle_observe, np.zeros(1, dtype=np.intp), 2)
+        select = {"repeat": repeat_select, "beyond": beyond_select, "many": many_select}
+        return Kernels(select[self.kind], no_observe, np.zeros(1, dtype=np.intp),
+                       setting.scenario.capacity)  # fmt: skip
+
+
+class TwoFaced(BasePolicy):
+    """Kernels that cycle, a select(view, rng) that always takes the first C nodes."""
+
+    def kernels(self, setting):
+        return CompiledCycle().kernels(setting)
+
+    def select(self, view, rng):
+        return np.arange(view.capacity)

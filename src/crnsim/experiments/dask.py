@@ -19,6 +19,7 @@ from typing import Any
 
 from crnsim import __version__
 from crnsim.errors import ConfigError
+from crnsim.limits import usable_cores
 
 #: Seconds to wait for a scheduler to answer before giving up on its address.
 CONNECT_TIMEOUT = 10.0
@@ -70,13 +71,12 @@ def dask_executor(
         worker runs other versions of crnsim or numpy than this process.
     """
     distributed = _import_distributed()
-    from crnsim.experiments.runner import default_workers
 
     with ExitStack() as stack:
         if scheduler is None:
             cluster = stack.enter_context(
                 distributed.LocalCluster(
-                    n_workers=workers or default_workers(),
+                    n_workers=workers or usable_cores(),
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=":0",
