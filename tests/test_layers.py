@@ -101,10 +101,30 @@ def load_time_imports(path: Path, modules: set[str]) -> set[str]:
     return loaded & modules
 
 
-def test_no_import_cycles():
-    paths = {module_name(p): p for p in PACKAGE.rglob("*.py")}
-    graph = {m: load_time_imports(p, set(paths)) for m, p in paths.items()}
-    assert graph["crnsim.policies.aoi"] >= {"crnsim.policies.solvers", "crnsim.engine.jit"}
+def all_imports(path: Path, modules: set[str]) -> set[str]:
+    """The crnsim modules a file imports anywhere (deferred imports in functions too), each
+    with the packages it loads on the way, other than the file's own."""
+    own = module_name(path).split(".")
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                found.add(sub if sub in modules else node.module)
+    loaded: set[str] = set()
+    for name in found & modules:
+        parts = name.split(".")
+        loaded |= {
+            ".".join(parts[:i])
+            for i in range(1, len(parts) + 1)
+            if parts[:i] != own[:i] or i > len(own)
+        }
+    return loaded & modules
+
+
+def cycles_of(graph: dict[str, set[str]]) -> list[list[str]]:
     cycles: list[list[str]] = []
     state: dict[str, int] = {}  # 1 on the current path, 2 done
     path: list[str] = []
@@ -123,6 +143,29 @@ def test_no_import_cycles():
     for m in sorted(graph):
         if m not in state:
             walk(m)
+    return cycles
+
+
+def test_no_import_cycles():
+    paths = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph = {m: load_time_imports(p, set(paths)) for m, p in paths.items()}
+    assert graph["crnsim.policies.aoi"] >= {"crnsim.policies.solvers", "crnsim.engine.jit"}
+    cycles = cycles_of(graph)
+    assert not cycles, [" -> ".join(c) for c in cycles]
+
+
+#: Deferred imports that still close a cycle: crnsim.nodes' shim for the names that moved
+#: to crnsim.node_history (it goes with the moved names, after their deprecation release).
+KNOWN_DEFERRED = {("crnsim.nodes", "crnsim.node_history")}
+
+
+def test_no_import_cycles_even_through_imports_inside_functions():
+    paths = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph = {m: all_imports(p, set(paths)) for m, p in paths.items()}
+    assert "crnsim.policies.compiled" in graph["crnsim.policies.base"]  # deferred ones count
+    for a, b in KNOWN_DEFERRED:
+        graph[a].discard(b)
+    cycles = cycles_of(graph)
     assert not cycles, [" -> ".join(c) for c in cycles]
 
 

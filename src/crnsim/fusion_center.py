@@ -1,10 +1,14 @@
 """The fusion center: polling, the visibility table, retirement, fusion and ages.
 
-One update period of the paper's Algorithm 2 (MODEL.md steps 1–8) is three compiled steps:
+One update period of the paper's Algorithm 2 (steps 1–8 of the model) is three compiled steps:
 :func:`poll` (step 1, the availability set), the policy's selection (step 2, in
 :mod:`crnsim.policies`), and :func:`apply` (steps 3–8). :func:`gather` gives a policy what the
 FC knows. The engine (:mod:`crnsim.engine`) calls these same functions whether the whole
-period loop is compiled (the built-in policies) or driven from Python (any other policy).
+period loop is compiled (a policy with compiled kernels) or driven from Python (any other).
+:func:`apply` is a sequence of small compiled steps (:func:`lower_flags`,
+:func:`report_rows`, :func:`retire`, :func:`group_reports`, :func:`fuse_reports`,
+:func:`store_fused`, :func:`update_table`, :func:`merge_active`, :func:`advance_ages`),
+inlined into it and each tested by hand.
 
 FC tracks are indexed by target id (assignment is perfect and ids are never reused); the
 active ones are kept in a compact, ascending list, so that every step costs in proportion to
@@ -181,55 +185,45 @@ def check_selection(selected: IntArray, n_nodes: int, chosen: BoolArray) -> int:
     return 0
 
 
-@njit
-def apply(
-    fc: Any, prm: FloatArray, sn: Any, p: int, period: int, selected: IntArray, rec: Any, rep: Any
-) -> None:  # pragma: no cover - compiled
-    """Steps 3–8 of update period ``period`` (0-based in the run; ``p`` in the block ``sn``),
-    and its record.
-
-    ``selected`` is K[t], already checked. ``sn`` (``crnsim.engine.loop.Snapshots``) holds
-    the block's snapshots: rows ``sn.offsets[p] … sn.offsets[p + 1] − 1`` are the tracks the
-    nodes hold after CPI ``sn.cpis[p]``; ``node_of``, ``target_of``, ``sigma_of`` describe
-    each node track. The caller makes sure ``rec`` has room (:func:`has_room`) and ``rep``
-    holds a snapshot's rows. Fills ``rep`` with the reports, for the policy's ``observe``.
-    """
-    cpi = sn.cpis[p]
-    snap_lo, snap_hi = sn.offsets[p], sn.offsets[p + 1]
-    snap_track, snap_state, snap_cov = sn.track, sn.state, sn.cov
-    node_of, target_of, sigma_of = sn.node_of, sn.target_of, sn.sigma_of
-    m = fc.last_selected.shape[0]
-    last_cpi = fc.counters[1]
-    elapsed = cpi - last_cpi if last_cpi >= 0 else 1
-    fc.counters[1] = cpi
-    n_act = fc.counters[0]
-    ids = fc.ids
-    n_sel = selected.shape[0]
-    # 3. Selected flags are lowered (the flag is in closed form: remember the CPI).
-    for k in range(m):
+@njit(inline=True)
+def lower_flags(fc: Any, selected: IntArray, cpi: int, out: IntArray) -> None:
+    """Step 3: the selected nodes' flags are lowered (a flag is in closed form: the CPI of
+    the node's last selection is kept); ``fc.chosen`` marks K[t]; K[t] into ``out``."""
+    for k in range(fc.chosen.shape[0]):
         fc.chosen[k] = False
-    for c in range(n_sel):
+    for c in range(selected.shape[0]):
         fc.chosen[selected[c]] = True
         fc.last_selected[selected[c]] = cpi
-        rec.selected[period, c] = selected[c]
-    # 4. Reports: every track each selected node holds, in snapshot order.
-    rows = np.empty(snap_hi - snap_lo, dtype=np.intp)
+        out[c] = selected[c]
+
+
+@njit(inline=True)
+def report_rows(fc: Any, sn: Any, p: int, rows: IntArray) -> int:
+    """Step 4: the snapshot rows of period ``p`` that the selected nodes report (every track
+    each holds, in snapshot order) into ``rows``; returns how many. Marks ``fc.reported``."""
     n_rows = 0
-    for row in range(snap_lo, snap_hi):
-        if fc.chosen[node_of[snap_track[row]]]:
+    for row in range(sn.offsets[p], sn.offsets[p + 1]):
+        if fc.chosen[sn.node_of[sn.track[row]]]:
             rows[n_rows] = row
             n_rows += 1
     for r in range(n_rows):
-        trk = snap_track[rows[r]]
-        fc.reported[target_of[trk], node_of[trk]] = True
-    # 6. Retirement: a track a selected node reported before and no longer reports (only
-    # active tracks can be VISIBLE in the table).
+        trk = sn.track[rows[r]]
+        fc.reported[sn.target_of[trk], sn.node_of[trk]] = True
+    return n_rows
+
+
+@njit(inline=True)
+def retire(fc: Any, selected: IntArray) -> tuple[int, int]:
+    """Step 6: an active track that a selected node had VISIBLE and no longer reports is
+    retired for good (its table row cleared). The tracks kept are compacted to the front of
+    ``fc.ids`` and marked ``was_active`` (step 5's Ñ). Returns (kept, retired)."""
+    ids, m = fc.ids, fc.last_selected.shape[0]
     n_retired = 0
     n_known = 0
-    for jj in range(n_act):
+    for jj in range(fc.counters[0]):
         j = ids[jj]
         drop = False
-        for c in range(n_sel):
+        for c in range(selected.shape[0]):
             k = selected[c]
             if fc.visibility[j, k] == VISIBLE and not fc.reported[j, k]:
                 drop = True
@@ -240,20 +234,31 @@ def apply(
             for k in range(m):
                 fc.visibility[j, k] = UNKNOWN
                 fc.variances[j, k] = np.nan
-        else:  # 5's Ñ: the tracks active before this period's new ones
+        else:
             ids[n_known] = j
             n_known += 1
             fc.was_active[j] = True
+    return n_known, n_retired
+
+
+@njit(inline=True)
+def clear_reported(fc: Any, sn: Any, rows: IntArray, n_rows: int) -> None:
+    """Undo :func:`report_rows`' marks (scratch for the next period)."""
     for r in range(n_rows):
-        trk = snap_track[rows[r]]
-        fc.reported[target_of[trk], node_of[trk]] = False
-    # 7. Fusion of the reports of open tracks; an id the FC lacks starts a track.
-    group = np.empty(n_rows, dtype=np.intp)
-    slot = fc.scratch_ids  # fused id of each group, in order of first report
+        trk = sn.track[rows[r]]
+        fc.reported[sn.target_of[trk], sn.node_of[trk]] = False
+
+
+@njit(inline=True)
+def group_reports(fc: Any, sn: Any, rows: IntArray, n_rows: int) -> tuple[int, Any]:
+    """Step 7's grouping: drops the rows of closed tracks (``rows`` compacted in place) and
+    returns (rows kept, the ids reported, ascending). Marks ``fc.fused``; ``fc.scratch_ids``
+    maps each reported id to its group (its place in the ascending ids)."""
+    slot = fc.scratch_ids
     n_kept = 0
     n_groups = 0
     for r in range(n_rows):
-        j = target_of[snap_track[rows[r]]]
+        j = sn.target_of[sn.track[rows[r]]]
         if fc.closed[j]:
             continue
         rows[n_kept] = rows[r]
@@ -263,40 +268,65 @@ def apply(
             n_groups += 1
         n_kept += 1
     # Groups in ascending id order, so that sums and records do not depend on report order.
-    order = np.sort(slot[:n_groups])
-    gid = np.empty(n_groups, dtype=np.intp)
+    gid = np.sort(slot[:n_groups])
     for g in range(n_groups):
-        slot[order[g]] = g  # slot is indexed by id from here on: id -> group
-    for g in range(n_groups):
-        gid[g] = order[g]
-    r_state = np.empty((n_kept, 4))
-    r_cov = np.empty((n_kept, 3))
+        slot[gid[g]] = g  # slot is indexed by id from here on: id -> group
+    return n_kept, gid
+
+
+@njit(inline=True)
+def fill_reports(prm: FloatArray, sn: Any, rows: IntArray, n_kept: int, rep: Any) -> None:
+    """The kept rows as reports: node, track id and reported variance (the node filter's
+    position variance, or the measurement's σ, by ``report_variance``)."""
     report_filter = prm[P_REPORT_FILTER] != 0.0
     for r in range(n_kept):
         row = rows[r]
-        trk = snap_track[row]
-        j = target_of[trk]
-        group[r] = slot[j]
+        trk = sn.track[row]
+        rep.node[r] = sn.node_of[trk]
+        rep.track_id[r] = sn.target_of[trk]
+        rep.variance[r] = sn.cov[row, 0] if report_filter else sn.sigma_of[trk]
+
+
+@njit(inline=True)
+def fuse_reports(
+    fc: Any, prm: FloatArray, sn: Any, rows: IntArray, n_kept: int, gid: IntArray
+) -> tuple[Any, Any]:
+    """Step 7's fusion: each reported id's rows fused (``fusion``) into (states (G, 4),
+    factored covariances (G, 3)), groups in the order of ``gid``."""
+    n_groups = gid.shape[0]
+    group = np.empty(n_kept, dtype=np.intp)
+    r_state = np.empty((n_kept, 4))
+    r_cov = np.empty((n_kept, 3))
+    for r in range(n_kept):
+        row = rows[r]
+        group[r] = fc.scratch_ids[sn.target_of[sn.track[row]]]
         for c in range(4):
-            r_state[r, c] = snap_state[row, c]
+            r_state[r, c] = sn.state[row, c]
         for c in range(3):
-            r_cov[r, c] = snap_cov[row, c]
-        rep.node[r] = node_of[trk]
-        rep.track_id[r] = j
-        rep.variance[r] = snap_cov[row, 0] if report_filter else sigma_of[trk]
+            r_cov[r, c] = sn.cov[row, c]
     f_state = np.empty((n_groups, 4))
     f_cov = np.empty((n_groups, 3))
-    fuse_groups(int(prm[P_FUSION]), group[:n_kept], n_groups, r_state, r_cov, f_state, f_cov)
+    fuse_groups(int(prm[P_FUSION]), group, n_groups, r_state, r_cov, f_state, f_cov)
+    return f_state, f_cov
+
+
+@njit(inline=True)
+def store_fused(
+    fc: Any, gid: IntArray, f_state: Any, f_cov: Any, cpi: int, period: int, rec: Any
+) -> int:
+    """Step 7's result into the FC: a known track's fused estimate replaces its own (its
+    age before the reset is recorded as a peak, step 8); an id the FC lacks starts a track.
+    Returns how many started."""
     n_started = 0
     peaks = rec.used[1]
-    for g in range(n_groups):
+    for g in range(gid.shape[0]):
         j = gid[g]
         for c in range(4):
             fc.state[j, c] = f_state[g, c]
         for c in range(3):
             fc.cov[j, c] = f_cov[g, c]
         fc.cov_cpi[j] = cpi
-        if fc.was_active[j]:  # 8's peaks: the age just before the reset
+        if fc.was_active[j]:
             rec.peak_period[peaks] = period
             rec.peak_id[peaks] = j
             rec.peak_age[peaks] = fc.age[j]
@@ -305,24 +335,36 @@ def apply(
             fc.active[j] = True
             n_started += 1
     rec.used[1] = peaks
-    # 5. The table: Ñ over the tracks active before this period's new ones, then 𝒩.
-    for c in range(n_sel):
+    return n_started
+
+
+@njit(inline=True)
+def update_table(fc: Any, selected: IntArray, n_known: int, rep: Any, n_kept: int) -> None:
+    """Step 5: for each selected node, Ñ over the tracks active before this period's new
+    ones (NOT_VISIBLE), then 𝒩 over what it reported (VISIBLE, with the variance)."""
+    for c in range(selected.shape[0]):
         k = selected[c]
         for jj in range(n_known):
-            fc.visibility[ids[jj], k] = NOT_VISIBLE
-            fc.variances[ids[jj], k] = np.nan
+            fc.visibility[fc.ids[jj], k] = NOT_VISIBLE
+            fc.variances[fc.ids[jj], k] = np.nan
     for r in range(n_kept):
         k, j = rep.node[r], rep.track_id[r]
         fc.visibility[j, k] = VISIBLE
         fc.variances[j, k] = rep.variance[r]
-    # The active list: the known tracks merged with the new ones, ascending.
+
+
+@njit(inline=True)
+def merge_active(fc: Any, n_known: int, n_started: int, gid: IntArray) -> int:
+    """The active list: the known tracks (``fc.ids[:n_known]``) merged with the ones started
+    this period, ascending, into ``fc.ids``; returns its length."""
+    ids = fc.ids
     n_new = n_known + n_started
     merged = np.empty(n_new, dtype=np.intp)
     a, b, o = 0, 0, 0
     while o < n_new:
-        while b < n_groups and fc.was_active[gid[b]]:
+        while b < gid.shape[0] and fc.was_active[gid[b]]:
             b += 1
-        if b >= n_groups or (a < n_known and ids[a] < gid[b]):
+        if b >= gid.shape[0] or (a < n_known and ids[a] < gid[b]):
             merged[o] = ids[a]
             a += 1
         else:
@@ -331,13 +373,22 @@ def apply(
         o += 1
     ids[:n_new] = merged
     fc.counters[0] = n_new
-    # 8. Ages; tracks not updated are held, or predicted forward. Then the record.
+    return n_new
+
+
+@njit(inline=True)
+def advance_ages(
+    fc: Any, prm: FloatArray, n_new: int, elapsed: int, cpi: int, period: int, rec: Any
+) -> None:
+    """Step 8: a fused track's age is 1; another's grows by 1 (or by the CPIs elapsed, for
+    ``age_unit = "cpi"``), its estimate held or predicted forward. Then each active track's
+    record row (period, id, age, position)."""
     age_cpi = prm[P_AGE_CPI] != 0.0
     predict = prm[P_PREDICT] != 0.0
     dt, qpp, qpv, qvv = prm[P_DT], prm[P_QPP], prm[P_QPV], prm[P_QVV]
     rows_out = rec.used[0]
     for jj in range(n_new):
-        j = ids[jj]
+        j = fc.ids[jj]
         if fc.fused[j]:
             fc.age[j] = 1.0
         else:
@@ -353,15 +404,46 @@ def apply(
         rec.track_pos[rows_out, 1] = fc.state[j, 1]
         rows_out += 1
     rec.used[0] = rows_out
-    for g in range(n_groups):
+
+
+@njit
+def apply(
+    fc: Any, prm: FloatArray, sn: Any, p: int, period: int, selected: IntArray, rec: Any, rep: Any
+) -> None:  # pragma: no cover - compiled
+    """Steps 3–8 of update period ``period`` (0-based in the run; ``p`` in the block ``sn``),
+    and its record.
+
+    ``selected`` is K[t], already checked. ``sn`` (``crnsim.engine.loop.Snapshots``) holds
+    the block's snapshots: rows ``sn.offsets[p] … sn.offsets[p + 1] − 1`` are the tracks the
+    nodes hold after CPI ``sn.cpis[p]``; ``node_of``, ``target_of``, ``sigma_of`` describe
+    each node track. The caller makes sure ``rec`` has room (:func:`has_room`) and ``rep``
+    holds a snapshot's rows. Fills ``rep`` with the reports, for the policy's ``observe``.
+    The steps run in the order 3, 4, 6, 7, 5, 8 (5's Ñ needs 6's retirements, and its 𝒩
+    the reports 7 keeps).
+    """
+    cpi = sn.cpis[p]
+    last_cpi = fc.counters[1]
+    elapsed = cpi - last_cpi if last_cpi >= 0 else 1
+    fc.counters[1] = cpi
+    lower_flags(fc, selected, cpi, rec.selected[period])
+    rows = np.empty(sn.offsets[p + 1] - sn.offsets[p], dtype=np.intp)
+    n_rows = report_rows(fc, sn, p, rows)
+    n_known, n_retired = retire(fc, selected)
+    clear_reported(fc, sn, rows, n_rows)
+    n_kept, gid = group_reports(fc, sn, rows, n_rows)
+    fill_reports(prm, sn, rows, n_kept, rep)
+    f_state, f_cov = fuse_reports(fc, prm, sn, rows, n_kept, gid)
+    n_started = store_fused(fc, gid, f_state, f_cov, cpi, period, rec)
+    update_table(fc, selected, n_known, rep, n_kept)
+    n_new = merge_active(fc, n_known, n_started, gid)
+    advance_ages(fc, prm, n_new, elapsed, cpi, period, rec)
+    for g in range(gid.shape[0]):
         fc.fused[gid[g]] = False
     for jj in range(n_new):
-        fc.was_active[ids[jj]] = False
-    rec.counts[period, 0] = n_kept
-    rec.counts[period, 1] = n_started
-    rec.counts[period, 2] = n_retired
-    rec.counts[period, 3] = n_rows - n_kept
-    rec.counts[period, 4] = n_sel
+        fc.was_active[fc.ids[jj]] = False
+    counts = rec.counts[period]
+    counts[0], counts[1], counts[2] = n_kept, n_started, n_retired
+    counts[3], counts[4] = n_rows - n_kept, selected.shape[0]
     rep.n[0] = n_kept
     rep.n[1] = n_new
 

@@ -23,6 +23,7 @@ from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summ
 from crnsim.node_history import NodeHistory, simulate_nodes
 from crnsim.nodes import NodeBlock, NodeStage, NodeTracks
 from crnsim.policies import Full, Policy, resolve
+from crnsim.policies.base import ENGINE
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -363,3 +364,6 @@ def _last_true(events: np.ndarray) -> np.ndarray:
     """(n, M) index of the last True at or before each row, per column; −10¹² if none."""
     idx = np.where(events, np.arange(events.shape[0])[:, None], -(10**12))
     return np.maximum.accumulate(idx, axis=0)
+
+
+ENGINE["simulate"] = simulate  # for check_policy's runs of compiled kernels

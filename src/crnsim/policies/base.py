@@ -420,6 +420,11 @@ def _check_select(policy: Any, name: str, n_views: int, seed: int) -> None:
                     )
 
 
+#: The engine, as check_policy runs compiled kernels in it: ``crnsim.simulation`` registers
+#: its ``simulate`` here when it is imported (the policies sit below the engine, so they
+#: cannot import it).
+ENGINE: dict[str, Any] = {}
+
 #: The networks (M, C) on which check_policy runs a compiled policy in the engine.
 KERNEL_NETWORKS = ((1, 1), (4, 2), (7, 7))
 
@@ -428,11 +433,12 @@ def _check_kernels(policy: Any, name: str, seed: int) -> None:
     """check_policy's checks of compiled kernels: runs in the engine on small networks,
     each selection checked by the engine; the same seed gives the same run; a policy that
     also has ``select(view, rng)`` selects the same nodes through both drivers."""
-    # Deferred: the engine sits above the policies (a check runs a policy in it).
     from crnsim.policies.compiled import python_twin, runs_compiled
     from crnsim.scenario import Scenario
-    from crnsim.simulation import simulate
 
+    simulate = ENGINE.get("simulate")
+    if simulate is None:  # crnsim/__init__ imports the engine, which registers it
+        raise RuntimeError("check_policy needs the engine: import crnsim first")
     both = callable(getattr(policy, "select", None)) and runs_compiled(policy)
     for m, c in KERNEL_NETWORKS:
         sc = Scenario(n_nodes=m, capacity=c, n_cpi=120)
