@@ -129,13 +129,15 @@ def runs_compiled(policy: object) -> bool:
 def python_twin(policy: object) -> Any:
     """The same policy, as an instance of a subclass whose ``select`` calls the original:
     the engine runs it through the Python driver (to check that both paths agree)."""
-    cls = type(policy)
+    cls: type = type(policy)
 
     def select(self: Any, view: Any, rng: Any) -> Any:
-        return super(twin, self).select(view, rng)
+        return cls.select(self, view, rng)  # type: ignore[attr-defined]
 
-    twin = type(f"Python{cls.__name__}", (cls,), {"select": select, "__module__": cls.__module__})
-    clone = twin.__new__(twin)
+    twin: Any = type(
+        f"Python{cls.__name__}", (cls,), {"select": select, "__module__": cls.__module__}
+    )
+    clone = object.__new__(twin)
     clone.__dict__.update(copy.deepcopy(vars(policy)))
     return clone
 
