@@ -760,7 +760,7 @@ class CompiledUserRoundRobin(KernelPolicy):
 
     def kernels(self, setting: Any) -> Kernels:
         state = UserCycle(np.zeros(1, dtype=np.intp))
-        return Kernels(user_cycle_select, user_cycle_observe, state, setting.scenario.capacity)
+        return Kernels(user_cycle_select, user_cycle_observe, state, setting.scenario.n_selected)
 
 
 def over_seeds(sc: Any, policy: Callable[[], Any], seeds: list[int], repeat: int):

@@ -249,7 +249,8 @@ def test_check_policy_runs_compiled_kernels_and_the_kernel_only_built_ins(mymod)
     [
         ("repeat", "repeated nodes in update period 1"),
         ("beyond", "a node outside [0, 15) in update period 1"),
-        ("many", "more nodes than its width (5)"),
+        ("many", "a count below 0 or above its width (5)"),
+        ("few", "a count other than C = 5"),
     ],
 )
 def test_a_broken_compiled_selection_is_one_clear_error(mymod, kind, needle) -> None:
@@ -266,6 +267,24 @@ def test_kernels_that_do_not_compile_are_one_line_naming_the_cause(mymod) -> Non
     assert "\n" not in message and "\x1b" not in message
     assert "BrokenKernels's compiled kernels do not compile" in message
     assert "next_node" in message  # numba's own words on what is wrong
+
+
+def test_check_policy_finds_a_state_kept_between_runs_and_c_above_m(mymod) -> None:
+    with pytest.raises(PolicyError, match="must return a fresh state for each run"):
+        check_policy(mymod.Leaky())
+    sc = crnsim.Scenario(n_cpi=60, n_nodes=4, capacity=6)  # C > M: every node, each period
+    assert all(
+        list(s) == [0, 1, 2, 3]
+        for s in crnsim.simulate(sc, mymod.CompiledCycle()).periods["selected"]
+    )
+
+
+def test_only_a_policy_that_uses_ground_truth_is_given_it(mymod) -> None:
+    mymod.Peeks.seen.clear()
+    crnsim.simulate(crnsim.Scenario(n_cpi=60), mymod.Peeks(), seed=0)
+    peek = type("PeeksTruth", (mymod.Peeks,), {"uses_ground_truth": True})
+    crnsim.simulate(crnsim.Scenario(n_cpi=60), peek(), seed=0)
+    assert mymod.Peeks.seen[0] is None and mymod.Peeks.seen[1] is not None
 
 
 def test_check_policy_finds_kernels_that_disagree_with_select(mymod) -> None:
@@ -298,6 +317,16 @@ def test_who_runs_compiled_a_subclass_that_overrides_a_hook_runs_as_python(mymod
 
     with pytest.raises(ConfigError, match=r"must return crnsim\.policies\.compiled\.Kernels"):
         crnsim.simulate(crnsim.Scenario(n_cpi=60), Wrong(), seed=0)
+
+    class Wide(mymod.CompiledCycle):
+        def kernels(self, setting):
+            return super().kernels(setting)._replace(width=setting.scenario.n_nodes)
+
+    with pytest.raises(ConfigError, match=r"width 15 is not min\(C, M\) = 5"):
+        crnsim.simulate(crnsim.Scenario(n_cpi=60), Wide(), seed=0)
+    logs = type("Logs", (AoII,), {"observe": lambda self, reports: None})()
+    with pytest.raises(ConfigError, match="overrides observe of a compiled policy"):
+        crnsim.simulate(crnsim.Scenario(n_cpi=60), logs, seed=0)
 
 
 def test_a_users_compiled_policy_from_the_cli_and_on_two_workers(mymod, tmp_path: Path) -> None:

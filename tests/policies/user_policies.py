@@ -4,6 +4,7 @@ the tests that run them in a subprocess or on workers)."""
 from __future__ import annotations
 
 from collections import namedtuple
+from typing import ClassVar
 
 import numba
 import numpy as np
@@ -78,7 +79,7 @@ class CompiledCycle(KernelPolicy):
 
     def kernels(self, setting):
         state = Cycle(np.zeros(1, dtype=np.intp))
-        return Kernels(cycle_select, cycle_observe, state, setting.scenario.capacity)
+        return Kernels(cycle_select, cycle_observe, state, setting.scenario.n_selected)
 
 
 @numba.njit
@@ -98,6 +99,12 @@ def many_select(state, fc, prm, sn, p, t, available, out):
     return out.shape[0] + 1  # more than its width
 
 
+@numba.njit
+def few_select(state, fc, prm, sn, p, t, available, out):
+    out[0] = 0
+    return 1  # fewer than C: only pushes may vary in number
+
+
 class BrokenKernels(KernelPolicy):
     """Compiled kernels that break the protocol, as ``kind`` says."""
 
@@ -106,10 +113,12 @@ class BrokenKernels(KernelPolicy):
 
     def kernels(self, setting):
         if self.kind == "untyped":  # a state without the field the kernel reads
-            return Kernels(cycle_select, cycle_observe, np.zeros(1, dtype=np.intp), 2)
-        select = {"repeat": repeat_select, "beyond": beyond_select, "many": many_select}
+            return Kernels(cycle_select, cycle_observe, np.zeros(1, dtype=np.intp),
+                           setting.scenario.n_selected)  # fmt: skip
+        select = {"repeat": repeat_select, "beyond": beyond_select, "many": many_select,
+                  "few": few_select}  # fmt: skip
         return Kernels(select[self.kind], no_observe, np.zeros(1, dtype=np.intp),
-                       setting.scenario.capacity)  # fmt: skip
+                       setting.scenario.n_selected)  # fmt: skip
 
 
 class TwoFaced(BasePolicy):
@@ -120,3 +129,22 @@ class TwoFaced(BasePolicy):
 
     def select(self, view, rng):
         return np.arange(view.capacity)
+
+
+class Leaky(KernelPolicy):
+    """Keeps one state on the object: a second run starts where the first ended."""
+
+    def kernels(self, setting):
+        if not hasattr(self, "st"):
+            self.st = Cycle(np.zeros(1, dtype=np.intp))
+        return Kernels(cycle_select, cycle_observe, self.st, setting.scenario.n_selected)
+
+
+class Peeks(KernelPolicy):
+    """Records the setting it was given (to check who gets the truth)."""
+
+    seen: ClassVar[list] = []
+
+    def kernels(self, setting):
+        Peeks.seen.append(setting.truth)
+        return CompiledCycle().kernels(setting)

@@ -137,6 +137,8 @@ class FCRun:
         #: The policy's compiled kernels, or None: it runs through the Python driver.
         self.kernels = kernels_of(policy, Setting(sc, tracks.size, given))
         self.state = None if self.kernels is None else self.kernels.state
+        #: The nodes push (a distributed policy): K[t] varies in size; else it is C.
+        self.pushes = bool(getattr(policy, "distributed", False))
         self.fc = fcm.new_state(sc.n_nodes, n_ids)
         self.prm = fcm.fc_params(sc)
         per_period = max(int(sc.mean_targets) + 8, 16)
@@ -169,13 +171,16 @@ class FCRun:
         if k.block is not None:
             self.state = k.block(self.state, self.rng, n_periods)
         run = k.run or partial(periods.run_periods_uncached, k.select, k.observe)
-        status = np.zeros(2, dtype=np.intp)
+        status = np.zeros(3, dtype=np.intp)
+        status[periods.EXACT] = not self.pushes
         p = 0
         while p < n_periods:
             try:
                 p = run(self.state, self.fc, self.prm, sn, self.rec, rep, block.first_period,
                         p, status)  # fmt: skip
             except COMPILE_ERRORS as exc:
+                if _is_crnsims(k.select):
+                    raise  # crnsim's own kernels: a bug of crnsim's, not the user's
                 raise ConfigError(
                     f"{self.name}'s compiled kernels do not compile with the engine's "
                     f"arguments (see crnsim.policies.compiled): {_compile_message(exc)}"
@@ -282,14 +287,23 @@ def _compile_message(exc: BaseException) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
+def _is_crnsims(fn: Any) -> bool:
+    """Whether a compiled function is one of crnsim's own (its module is in the package)."""
+    module = getattr(getattr(fn, "py_func", fn), "__module__", "") or ""
+    return module == "crnsim" or module.startswith("crnsim.")
+
+
 def _problem(status: Any, run: FCRun) -> str:
     """What was wrong with a compiled selection (``periods.run_periods``' status)."""
     code = int(status[periods.PROBLEM])
+    width = run.rec.selected.shape[1]
     if code == 1:
         return f"a node outside [0, {run.scenario.n_nodes})"
     if code == 2:
         return "repeated nodes"
-    return f"more nodes than its width ({run.rec.selected.shape[1]})"
+    if code == 4:
+        return f"a count other than C = {width} (only distributed policies push a varying number)"
+    return f"a count below 0 or above its width ({width})"
 
 
 def selection(selected: Any, capacity: int, name: str) -> IntArray:

@@ -20,8 +20,10 @@ from crnsim import fusion_center as fcm
 from crnsim.engine.jit import njit
 
 #: ``status`` of :func:`run_periods`: [problem (0 none, 1 a node out of range, 2 repeated
-#: nodes, 3 more nodes than the record's width), period of the problem].
-PROBLEM, PERIOD = range(2)
+#: nodes, 3 a count below 0 or above the width, 4 not exactly the width), period of the
+#: problem, and an input: 1 if every selection must be exactly the width (a policy the FC
+#: runs selects C nodes; only pushes vary in number)].
+PROBLEM, PERIOD, EXACT = range(3)
 
 
 def _run_periods(
@@ -40,7 +42,8 @@ def _run_periods(
     """Run the block's update periods from ``p_start`` on with a compiled policy.
 
     Each period: poll (step 1), ``n = select(state, fc, prm, sn, p, t, available, out)``
-    (step 2: K[t] is ``out[:n]``; ``out`` has the record's width), steps 3–8, then
+    (step 2: K[t] is ``out[:n]``; ``out`` has the record's width; with ``status[EXACT]``
+    set, n must be that width), steps 3–8, then
     ``observe(state, out[:n], rep)``. A selection out of range or repeated stops the loop
     with ``status[PROBLEM]`` set (compiled code has no bounds checks, so it is checked
     here for every policy). Returns the index of the first period not run: the block's end,
@@ -58,7 +61,12 @@ def _run_periods(
         available = rec.available[i]
         fcm.poll(fc, sn.last_event[p], sn.cpis[p], flag_hold, available)
         n = select(state, fc, prm, sn, p, i + 1, available, out)
-        problem = 3 if n < 0 or n > width else fcm.check_selection(out[:n], m, fc.chosen)
+        if n < 0 or n > width:
+            problem = 3
+        elif status[EXACT] != 0 and n != width:
+            problem = 4
+        else:
+            problem = fcm.check_selection(out[:n], m, fc.chosen)
         if problem:
             status[PROBLEM], status[PERIOD] = problem, p
             return p

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
+from crnsim.errors import ConfigError
 from crnsim.policies.registry import format_value, registered_name
 
 if TYPE_CHECKING:
@@ -426,7 +427,7 @@ def _check_select(policy: Any, name: str, n_views: int, seed: int) -> None:
 ENGINE: dict[str, Any] = {}
 
 #: The networks (M, C) on which check_policy runs a compiled policy in the engine.
-KERNEL_NETWORKS = ((1, 1), (4, 2), (7, 7))
+KERNEL_NETWORKS = ((1, 1), (4, 2), (7, 7), (3, 5))
 
 
 def _check_kernels(policy: Any, name: str, seed: int) -> None:
@@ -442,25 +443,30 @@ def _check_kernels(policy: Any, name: str, seed: int) -> None:
     both = callable(getattr(policy, "select", None)) and runs_compiled(policy)
     for m, c in KERNEL_NETWORKS:
         sc = Scenario(n_nodes=m, capacity=c, n_cpi=120)
-        runs = [copy.deepcopy(policy), copy.deepcopy(policy)]
+        mine = copy.deepcopy(policy)
+        runs = [mine, mine, copy.deepcopy(policy)]  # the same object twice: a fresh state
         if both:
             runs.append(python_twin(policy))
         got = []
         for run in runs:
             try:
                 got.append(simulate(sc, run, seed=seed).periods["selected"].tolist())
-            except RuntimeError as exc:
+            except (RuntimeError, ConfigError) as exc:
                 raise PolicyError(f"{name} (M={m}, C={c}): {exc}") from None
-        if got[0] != got[1]:
+        if got[0] != got[2]:
             raise PolicyError(f"{name}'s compiled kernels are not deterministic given the seed")
+        if got[0] != got[1]:
+            raise PolicyError(
+                f"{name} ran differently the second time on the same object: kernels(setting)"
+                " must return a fresh state for each run (not one kept on the policy)"
+            )
         if both:
-            pairs = enumerate(zip(got[0], got[2], strict=True), 1)  # the same periods
+            pairs = enumerate(zip(got[0], got[3], strict=True), 1)  # the same periods
             t = next((t for t, (a, b) in pairs if a != b), None)
             if t is not None:
                 raise PolicyError(
                     f"{name}'s kernels and its select(view, rng) disagree (M={m}, C={c}, update"
-                    f" period {t}): {got[0][(t or 1) - 1]} compiled, {got[2][(t or 1) - 1]} "
-                    "from select"
+                    f" period {t}): {got[0][t - 1]} compiled, {got[3][t - 1]} from select"
                 )
 
 

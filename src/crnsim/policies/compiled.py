@@ -12,14 +12,15 @@ The kernels' signatures::
     select(state, fc, prm, sn, p, t, available, out) -> int
     observe(state, selected, reports) -> None
 
-``select`` writes K[t] into ``out[:n]`` and returns n (C for a policy the FC runs; a
-distributed policy returns how many nodes pushed). ``available`` (M,) bool is 𝒜[t], ``t``
-the update period (1, 2, ...), ``p`` the period's index in the block. :func:`fc_view`
-gives what the FC knows from ``fc, prm, sn, p``: the arrays of a
-:class:`~crnsim.policies.View`. ``observe`` gets K[t] and the period's reports
-(``reports.node[:reports.n[0]]``, ``reports.track_id``, ``reports.variance``;
-``reports.n[1]`` is the number of FC tracks after fusion). The engine checks every
-selection (distinct nodes in range) before it uses it.
+``select`` writes K[t] into ``out[:n]`` and returns n: exactly ``out.shape[0]``, min(C, M),
+for a policy the FC runs; a distributed policy returns how many nodes pushed.
+``available`` (M,) bool is 𝒜[t], ``t`` the update period (1, 2, ...), ``p`` the
+period's index in the block. :func:`fc_view` gives what the FC knows from
+``fc, prm, sn, p``: the arrays of a :class:`~crnsim.policies.View`. ``observe`` gets
+K[t] and the period's reports (``reports.node[:reports.n[0]]``, ``reports.track_id``,
+``reports.variance``; ``reports.n[1]`` is the number of FC tracks after fusion). The
+engine checks every selection (distinct nodes in range, exactly min(C, M) of them unless
+the nodes push) before it uses it.
 
 A policy that also defines ``select(view, rng)`` must give the same answers from both (the
 built-ins call the same compiled functions from both). A subclass that overrides
@@ -70,17 +71,22 @@ class Kernels(NamedTuple):
     state
         The policy's state for the run, a structure numba understands.
     width : int
-        The most nodes one period may take: C for a policy the FC runs, M for pushes.
+        The nodes one period takes: ``setting.scenario.n_selected`` (min(C, M)) for a
+        policy the FC runs, which must select exactly that many; M for a distributed
+        policy (``distributed = True``: its nodes push, at most M).
     block : callable or None
         ``block(state, rng, n_periods) -> state`` before each block of update periods, in
         Python: for draws made a block at a time (the policy stream ``rng``).
     finish : callable or None
         ``finish(state)`` after the run: writes what was learned back to the policy object.
     run : compiled function or None
-        A module-level ``@njit`` function ``run(state, fc, prm, sn, rec, rep, first_period,
-        p_start, status)`` that returns ``run_periods(select, observe, state, ...)``: the
-        loop specialised on these kernels and cached on disk with them. Without it the
-        engine compiles the loop for the kernels once per process (a second or two).
+        A module-level function ``run(state, fc, prm, sn, rec, rep, first_period, p_start,
+        status)``, compiled with :func:`crnsim.engine.jit.njit` (whose disk cache is keyed
+        by crnsim's source, so an upgrade never reuses a stale loop; numba's own
+        ``cache=True`` is not), that returns ``run_periods(select, observe, state, ...)``:
+        the loop specialised on these kernels and cached on disk. Without it (the usual
+        case for a user's policy) the engine compiles the loop for the kernels once per
+        process (a second or two).
     """
 
     select: Any
@@ -132,12 +138,12 @@ def python_twin(policy: object) -> Any:
     cls: type = type(policy)
 
     def select(self: Any, view: Any, rng: Any) -> Any:
-        return cls.select(self, view, rng)  # type: ignore[attr-defined]
+        return super(twin, self).select(view, rng)
 
     twin: Any = type(
         f"Python{cls.__name__}", (cls,), {"select": select, "__module__": cls.__module__}
     )
-    clone = object.__new__(twin)
+    clone = twin.__new__(twin)
     clone.__dict__.update(copy.deepcopy(vars(policy)))
     return clone
 
@@ -153,7 +159,22 @@ def kernels_of(policy: object, setting: Setting) -> Kernels | None:
     if kernels is not None and not isinstance(kernels, Kernels):
         raise ConfigError(f"{name}.kernels must return crnsim.policies.compiled.Kernels or None")
     if kernels is None and not callable(getattr(policy, "select", None)):
+        cls = type(policy)
+        hooks = [h for h in HOOKS if _owner(cls, h) < _owner(cls, "kernels")]
+        if callable(getattr(policy, "kernels", None)) and hooks:
+            raise ConfigError(
+                f"policy {name!r} overrides {', '.join(hooks)} of a compiled policy, so its "
+                "kernels would not know of it, and it has no select(view, rng) to run instead"
+            )
         raise ConfigError(
             f"policy {name!r} has no select(view, rng) and no compiled kernels for this run"
+        )
+    n_selected = setting.scenario.n_selected
+    pushes = getattr(policy, "distributed", False)
+    if kernels is not None and not pushes and kernels.width != n_selected:
+        raise ConfigError(
+            f"{name}.kernels: width {kernels.width} is not min(C, M) = {n_selected} (use "
+            "setting.scenario.n_selected; only a distributed policy, whose nodes push, "
+            "may take more)"
         )
     return kernels

@@ -172,7 +172,7 @@ def draw_block(st: Any, rng: np.random.Generator, n_periods: int) -> Any:
 class _Distributed(KernelPolicy):
     """What the distributed policies share: the overflow rule and the compiled state."""
 
-    #: The FC does not select; nodes push (the engine reads this).
+    #: The FC does not select; nodes push: K[t] varies in size (the engine reads this).
     distributed = True
 
     def __init__(self, overflow: str = "accept") -> None:
