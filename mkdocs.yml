@@ -17,8 +17,15 @@ nav:
   - Sweeps: sweeps.md
   - Reproducing the paper: reproduce.md
   - Running on Dask and Slurm: scaling.md
+  - Reinforcement learning: learning.md
+  - Reliability: reliability.md
   - Performance: performance.md
-  - API reference: api.md
+  - API reference:
+      - The scenario and one run: api.md
+      - Policies: api-policies.md
+      - Experiments: api-experiments.md
+      - Figures and tables: api-figures.md
+      - Gymnasium environment: api-envs.md
 markdown_extensions:
   - admonition
   - attr_list
@@ -41,3 +48,5 @@ plugins:
             heading_level: 3
             members_order: source
             filters: ["!^_"]
+            # Sphinx roles (:func:`x`) become cross-references, which --strict checks.
+            extensions: ["tools/sphinx_roles.py:SphinxRoles"]

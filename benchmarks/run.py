@@ -264,7 +264,7 @@ class TextbookTrack:
 
 
 def model_matrices(sc: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """F, Q = q·G·Gᵀ and H of MODEL.md, state [x, y, vx, vy]."""
+    """F, Q = q·G·Gᵀ and H of docs/model.md, state [x, y, vx, vy]."""
     f = kalman.transition(sc.dt)
     g = np.vstack((sc.dt**2 / 2 * np.eye(2), sc.dt * np.eye(2)))
     q = sc.process_noise * g @ g.T
@@ -320,7 +320,7 @@ def filterpy_runner(sc: Any) -> Callable[[list], list] | None:
 
 
 def stonesoup_runner(sc: Any) -> Callable[[list], list] | None:
-    """Stone Soup with MODEL.md's exact model; its state order is [x, vx, y, vy]."""
+    """Stone Soup with crnsim's exact model (docs/model.md); its state order is [x, vx, y, vy]."""
     try:
         from stonesoup.models.measurement.linear import LinearGaussian
         from stonesoup.models.transition.linear import (
@@ -338,10 +338,10 @@ def stonesoup_runner(sc: Any) -> Callable[[list], list] | None:
         return None
 
     class DiscreteWhiteAccelerationCV(ConstantVelocity):
-        """Stone Soup's 1-D constant velocity with MODEL.md's noise, Q = q·G·Gᵀ.
+        """Stone Soup's 1-D constant velocity with crnsim's noise, Q = q·G·Gᵀ.
 
         ``ConstantVelocity`` itself has the continuous white-noise Q = q·[[dt³/3, dt²/2],
-        [dt²/2, dt]]; MODEL.md's piecewise-constant acceleration has q·[[dt⁴/4, dt³/2],
+        [dt²/2, dt]]; crnsim's piecewise-constant acceleration has q·[[dt⁴/4, dt³/2],
         [dt³/2, dt²]]. F is unchanged.
         """
 
@@ -497,7 +497,7 @@ def bench_tracking(quick: bool, problems: list[str]) -> dict[str, Any]:
         "  filters, snapshots, flags) ÷ filter steps (rows of the node_tracks trace); the\n"
         "  others run only the filters on the same measurements. Stone Soup's state\n"
         "  [x, vx, y, vy] is mapped to [x, y, vx, vy]; its ConstantVelocity Q is replaced\n"
-        "  by MODEL.md's q·G·Gᵀ."
+        "  by crnsim's q·G·Gᵀ."
     )
     for name in ("stonesoup", "filterpy"):
         if name not in goals:

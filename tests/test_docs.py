@@ -80,3 +80,8 @@ def test_docs_site_builds_without_a_warning(tmp_path: Path):
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert (tmp_path / "site" / "api" / "index.html").is_file()
+    # No Sphinx role is left raw on any page (tools/sphinx_roles.py converts them).
+    raw = re.compile(r":(?:func|meth|class|mod|data|attr|exc|obj):(?:<code>|`)")
+    for page in (tmp_path / "site").rglob("*.html"):
+        hits = raw.findall(page.read_text())
+        assert not hits, f"{page.relative_to(tmp_path)}: raw Sphinx roles {hits[:3]}"

@@ -1,6 +1,6 @@
 """The fusion center: polling, the visibility table, retirement, fusion and ages.
 
-One update period of the paper's Algorithm 2 (steps 1–8 of the model) is three compiled steps:
+One update period of the paper's Algorithm 2 (steps 1–8 of docs/model.md) is three compiled steps:
 :func:`poll` (step 1, the availability set), the policy's selection (step 2, in
 :mod:`crnsim.policies`), and :func:`apply` (steps 3–8). :func:`gather` gives a policy what the
 FC knows. The engine (:mod:`crnsim.engine`) calls these same functions whether the whole

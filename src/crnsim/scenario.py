@@ -1,6 +1,6 @@
 """The scenario: an immutable, validated configuration of one experiment.
 
-Defaults are the paper's Table I and ``MODEL.md``. Every field's doc names the paper's symbol
+Defaults are the paper's Table I and docs/model.md. Every field's doc names the paper's symbol
 and unit, so readers of the paper can map one to the other (see ``docs/model.md``).
 
 Types are strict: a bool is not an integer, a string is not a number, a float is not an

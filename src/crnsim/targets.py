@@ -2,7 +2,7 @@
 
 Targets do not react to the radar network, so their history is generated for the whole run
 at once: the random draws vectorized, the motion in one compiled pass over the rows. The
-per-CPI laws are those of MODEL.md: in each CPI every live target (1) moves, (2) with
+per-CPI laws are those of docs/model.md: in each CPI every live target (1) moves, (2) with
 probability p_t draws a new velocity, (3) with probability p_r retires; then Poisson(p_s)
 targets are born.
 

@@ -57,6 +57,8 @@ class PolicyAgent:
     seed : int, optional
         Seeds the policy's generator as ``simulate(seed=...)`` does; see :meth:`reset`.
 
+    Notes
+    -----
     Call :meth:`reset` with the episode's seed at each ``env.reset``, and :meth:`observe` with
     each step's ``info`` (learning policies such as UCB read the period's reports from it).
     """

@@ -1,4 +1,4 @@
-"""``crnsim compare``: the standard comparison suite of selection policies (EXTENSIONS.md §6).
+"""``crnsim compare``: the standard comparison suite of selection policies (docs/policies.md).
 
 The suite is a set of named scenarios, each the paper's defaults with one change
 (:data:`SUITE`). :func:`suite_grid` turns scenarios and policies into one

@@ -1,4 +1,4 @@
-"""The suite of ``crnsim compare`` (EXTENSIONS.md §6): its named scenarios (:data:`SUITE`,
+"""The suite of ``crnsim compare`` (docs/policies.md): its named scenarios (:data:`SUITE`,
 and a user's from scenario files), its default policies, and the one grid they make.
 
 :func:`suite_grid` turns scenarios and policies into one :class:`~crnsim.experiments.grid.Grid`
@@ -36,7 +36,7 @@ class SuiteScenario:
         return Scenario(**self.changes)
 
 
-#: The standard suite (EXTENSIONS.md §6): the paper's defaults (Table I, C = 5, 2,000 CPIs)
+#: The standard suite (docs/policies.md): the paper's defaults (Table I, C = 5, 2,000 CPIs)
 #: with one change each.
 SUITE: dict[str, SuiteScenario] = {
     s.name: s

@@ -73,7 +73,7 @@ AGES = ("previous", "incremented")
 
 
 class Index(IntEnum):
-    """The AoI index I_j of the weights (EXTENSIONS.md §1), as kernel codes."""
+    """The AoI index I_j of the weights (docs/policies.md), as kernel codes."""
 
     AGE = 0
     AGE_SQUARED = 1
@@ -246,13 +246,15 @@ class AoI(BasePolicy):
         selection happens before step 8 computes it: ``"previous"`` (default) uses
         Δ_j[t − 1], the age the FC holds; ``"incremented"`` uses Δ_j[t − 1] + 1.
     index : str
-        The index I_j (EXTENSIONS.md §1): ``age`` (the paper), ``age-squared`` (the
+        The index I_j (docs/policies.md): ``age`` (the paper), ``age-squared`` (the
         authors' journal code), ``max-weight`` or ``whittle`` (Kadota et al.).
     quality : float
         b, the exponent of σ_kj in F_kj = I_j / σ_kj^b (default 1).
     alpha, beta, gamma : float, optional
         α, β, γ overriding the scenario's.
 
+    Notes
+    -----
     Its spec is ``aoi:method=coverage,index=whittle`` (or ``aoi:coverage``). The preset
     ``aoi-journal`` is ``index=age-squared, quality=0.5, alpha=0.1, beta=0.5, gamma=-0.2``.
     All options are validated by :meth:`validate`, when built from a spec and when selecting.

@@ -1,4 +1,4 @@
-"""Distributed updating (EXTENSIONS.md §4; Howard, Martone, Buehrer, arXiv 2307.12936).
+"""Distributed updating (docs/policies.md; Howard, Martone, Buehrer, arXiv 2307.12936).
 
 The fusion center does not select: in each update period every node decides for itself
 whether to push its report, and the nodes that push form K[t]; steps 3–8 of Algorithm 2 run

@@ -10,7 +10,7 @@ without a flag. The gain of a set K is
 
 the information (in nats, up to a factor 2) that fusing the reports would add. It is
 monotone submodular, so the greedy choice, evaluated lazily, is within 1 − 1/e of the best
-set (EXTENSIONS.md §2). With no FC tracks the nodes are taken by availability, as the AoI
+set (defined in docs/policies.md). With no FC tracks the nodes are taken by availability, as the AoI
 methods do. Ties go to the available node, then to the lowest index.
 """
 

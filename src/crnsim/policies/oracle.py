@@ -1,4 +1,4 @@
-"""``oracle``: a reference that sees the truth (EXTENSIONS.md §3). Not a feasible policy.
+"""``oracle``: a reference that sees the truth (defined in docs/policies.md). Not a feasible policy.
 
 It knows each FC track's true current error e_j and which live targets each node truly holds,
 and selects greedily to maximise the sum, over the live targets held by at least one selected

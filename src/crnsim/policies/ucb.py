@@ -140,14 +140,16 @@ class UCB(BasePolicy):
     reward : {"sum", "mean"}
         How a selected node's report is scored; see the module doc.
 
-    Its spec is ``ucb:c=2,reward=mean``.
-
     Attributes
     ----------
     counts_ : (M,) int
         n_k, times node k was played (reported on) since :meth:`reset`.
     mean_reward_ : (M,) float
         μ_k, the running mean of node k's rewards.
+
+    Notes
+    -----
+    Its spec is ``ucb:c=2,reward=mean``.
     """
 
     counts_: IntArray
