@@ -24,7 +24,9 @@ def data() -> dict[str, pd.DataFrame]:
 
 
 def legend_texts(fig: Figure) -> list[str]:
-    legend = fig.axes[0].get_legend()
+    """The first axes' legend, or the figure's (under the axes, where one inside would
+    cover data)."""
+    legend = fig.axes[0].get_legend() or (fig.legends[0] if fig.legends else None)
     assert legend is not None
     return [t.get_text() for t in legend.get_texts()]
 

@@ -54,7 +54,8 @@ def test_ieee_style_is_one_column_with_8pt_text():
     assert fig.get_size_inches()[0] == pytest.approx(3.5)
     ax = fig.axes[0]
     sizes = {ax.title.get_fontsize(), ax.xaxis.label.get_fontsize()}
-    sizes |= {t.get_fontsize() for t in ax.get_xticklabels() + ax.get_legend().get_texts()}
+    legend = ax.get_legend() or fig.legends[0]  # inside, or under the axes
+    sizes |= {t.get_fontsize() for t in ax.get_xticklabels() + legend.get_texts()}
     assert sizes and min(sizes) >= 8 and max(sizes) <= 9
     with plots.style("slides"):
         big = plots.ecdf_figure(df, "capacity")

@@ -22,15 +22,19 @@ import numpy as np
 import pandas as pd
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from crnsim.errors import ConfigError
+from crnsim.linestyles import BY_AXIS
 from crnsim.scenario import Scenario
 
 #: CPIs of true path drawn behind each target.
 TRAIL_CPI = 40
 #: Colours of the node states.
 NODE_COLORS = {"polled": "C2", "available": "C1", "unavailable": "0.85"}
+#: Edge widths of the node states (pt): a polled node's thick edge reads without colour.
+NODE_EDGE = {"polled": 1.8, "available": 0.5, "unavailable": 0.5}
 
 
 def _frames(result: Any, max_frames: int | None) -> pd.DataFrame:
@@ -59,7 +63,7 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
     age_max = max(float(result.errors["age"].quantile(0.99)) if len(result.errors) else 1.0, 2.0)
     norm = mpl.colors.Normalize(vmin=1.0, vmax=age_max)
 
-    fig = Figure(figsize=(8.0, 4.6), layout="constrained")
+    fig = Figure(figsize=(8.0, 5.0), layout="constrained")
     scene, nodes = fig.subplots(1, 2, width_ratios=(2.2, 1))
     pad = 0.05 * sc.region_size
     x0, x1 = float(truth["x"].min()) - pad, float(truth["x"].max()) + pad
@@ -76,37 +80,58 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
         label="Age Δ of the FC's track (periods)",
     )
     trails = scene.plot([], [], color="0.6", linewidth=0.6, zorder=1)[0]
-    dots = scene.scatter([], [], s=18, zorder=3)
+    dot_label, ring_label, est_label = (
+        "Target (colour: age Δ)",
+        "Ring: FC position error",
+        "FC's estimate",
+    )
+    dots = scene.scatter([], [], s=18, zorder=3, label=dot_label)
     rings = scene.scatter(
-        [], [], s=[], facecolors="none", edgecolors="C3", linewidths=0.6, zorder=2
+        [], [], s=[], facecolors="none", edgecolors="C3", linewidths=0.6, zorder=2, label=ring_label
     )
-    est = scene.scatter([], [], marker="x", s=14, color="k", zorder=4) if has_est else None
-    scene.legend(
-        handles=[
-            Patch(color="0.6", label="True paths (last CPIs)"),
-            Patch(color="0.7", label="Missed target (no FC track)"),
-            Patch(edgecolor="C3", facecolor="none", label="Ring: FC position error"),
-        ],
-        loc="upper left",
-        fontsize="x-small",
-        framealpha=0.8,
+    est = (
+        scene.scatter([], [], marker="x", s=14, color="k", zorder=4, label=est_label)
+        if has_est
+        else None
     )
+    legend_marker: dict[str, Any] = {"linestyle": "none", "markersize": 5}
     m = sc.n_nodes
     cols = int(np.ceil(np.sqrt(m)))
     gx, gy = np.arange(m) % cols, -(np.arange(m) // cols)
-    squares = nodes.scatter(gx, gy, s=260, marker="s", edgecolors="k", linewidths=0.5)
+    # Each square's number is written in it; its state is in the legend below (a polled
+    # node's thick edge tells it from an available one without colour).
+    squares = nodes.scatter(gx, gy, s=260, marker="s", edgecolors="k", linewidths=0.5, gid=BY_AXIS)
     for k in range(m):
         nodes.text(gx[k], gy[k], str(k), ha="center", va="center", fontsize=7)
     nodes.set_xlim(-0.7, cols - 0.3)
     nodes.set_ylim(float(gy.min()) - 0.7, 0.7)
     nodes.set_aspect("equal")
     nodes.set_axis_off()
-    nodes.legend(
-        handles=[Patch(color=c, label=s) for s, c in NODE_COLORS.items()],
-        loc="upper center",
-        bbox_to_anchor=(0.5, 0.02),
-        ncols=1,
-        fontsize="x-small",
+    scene_handles = [
+        Patch(color="0.6", label="True paths (last CPIs)"),
+        Line2D([], [], marker="o", color=cmap(0.5), label=dot_label, **legend_marker),
+        Line2D(
+            [], [], marker="o", color="0.7", label="Missed target (no FC track)", **legend_marker
+        ),
+        Line2D([], [], marker="o", mfc="none", mec="C3", label=ring_label, **legend_marker),
+        *(
+            [Line2D([], [], marker="x", color="k", label=est_label, **legend_marker)]
+            if has_est
+            else []
+        ),
+    ]
+    # One legend under both panels, so it covers no target and no node.
+    fig.legend(
+        handles=[
+            *scene_handles,
+            *(
+                Patch(facecolor=c, edgecolor="k", linewidth=NODE_EDGE[s], label=f"Node {s}")
+                for s, c in NODE_COLORS.items()
+            ),
+        ],
+        loc="outside lower center",
+        ncols=4 if float(mpl.rcParams["font.size"]) <= 10 else 2,  # 2 fit 8 in at 14 pt
+        fontsize="small",
         frameon=False,
     )
     by_cpi = truth.sort_values(["target_id", "cpi"]).groupby("cpi")
@@ -151,11 +176,12 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
             for k in range(m)
         ]
         squares.set_facecolors([NODE_COLORS[s] for s in state])
+        squares.set_linewidths([NODE_EDGE[s] for s in state])
         missed = int(np.isnan(age).sum())
         title.set_text(
             f"{result.policy}, C = {sc.capacity}, M = {m}, seed {result.seed}: update period "
-            f"{t} (CPI {cpi})\n{len(avail)} of {m} nodes available (flag raised), polled "
-            f"{', '.join(map(str, sorted(polled)))}; {len(ids)} live targets, {missed} missed"
+            f"{t} (CPI {cpi}); {len(ids)} live targets, {missed} missed\n{len(avail)} of {m} "
+            f"nodes available (flag raised), polled {', '.join(map(str, sorted(polled)))}"
         )
         return [trails, dots, rings, squares, title]
 

@@ -23,6 +23,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from crnsim.errors import ConfigError
+from crnsim.linestyles import covers_data, line_style
 
 #: Display names of the selection policies, in the paper's order.
 POLICY_LABELS: dict[str, str] = {
@@ -261,14 +262,16 @@ def _draw_lines(
     scale: float = 1.0,
 ) -> None:
     has_ci = {"ci_low", "ci_high"} <= set(df.columns)
-    for group in order:
+    for i, group in enumerate(order):
         sub = df[df[group_col] == group].sort_values(x_col)
         if sub.empty:
             continue
         x = sub[x_col].to_numpy(float)
         color = colors[group]
         label = group_label(group, group_col, labels)
-        ax.plot(x, scale * sub[y_col].to_numpy(float), color=color, label=label)
+        # Colour, dashes and a marker: the lines stay apart in greyscale (crnsim.linestyles).
+        kw = line_style(i, len(order), color=color)
+        ax.plot(x, scale * sub[y_col].to_numpy(float), label=label, **kw)
         if has_ci:
             ax.fill_between(
                 x,
@@ -281,12 +284,17 @@ def _draw_lines(
 
 
 def _legend(fig: Figure, ax: Axes, n: int, loc: str) -> None:
-    """Inside the axes for a few lines; below the panels for many, so it hides no data."""
+    """Inside the axes where it covers no line or band; else below the axes (and the figure
+    grows by the legend's rows), so it hides no data."""
     if n <= 4:
-        ax.legend(loc=loc)  # type: ignore[call-overload]
-    else:
-        handles, labels = ax.get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside lower center", ncols=2 if n > 1 else 1)
+        legend = ax.legend(loc=loc)  # type: ignore[call-overload]
+        fig.draw_without_rendering()
+        if not covers_data(ax, legend):
+            return
+        legend.remove()
+    handles, labels = ax.get_legend_handles_labels()
+    fig.set_figheight(fig.get_figheight() + 0.23 * mpl.rcParams["font.size"] / 8 * -(-n // 2))
+    fig.legend(handles, labels, loc="outside lower center", ncols=2 if n > 1 else 1)
 
 
 def ecdf_figure(
@@ -322,7 +330,8 @@ def ecdf_figure(
     Returns
     -------
     Figure
-        One line per group (each its own colour) and one legend entry per line.
+        One line per group (each its own colour, dash pattern and marker) and one legend
+        entry per line.
     """
     require_columns(df, [group_col, "threshold", "fraction"], "ECDF table")
     order = group_order(df[group_col], labels)
@@ -373,7 +382,8 @@ def age_figure(
     Returns
     -------
     Figure
-        One line per group (each its own colour) and one legend entry per line.
+        One line per group (each its own colour, dash pattern and marker) and one legend
+        entry per line.
     """
     require_columns(df, [group_col, x_col, y_col], "age table")
     order = group_order(df[group_col], labels)
@@ -402,8 +412,9 @@ def facet_figure(
 ) -> Figure:
     """Small multiples of a sweep: one panel per value of ``facet_col``, lines by ``hue_col``.
 
-    Every line identity (a value of ``hue_col``) has one colour, the same in every panel,
-    and no two identities share a colour (:func:`distinct_colors`); the legend sits below
+    Every line identity (a value of ``hue_col``) has one colour, dash pattern and marker, the
+    same in every panel, and no two identities share them (:func:`distinct_colors`,
+    :mod:`crnsim.linestyles`); the legend sits below
     the panels, so it hides no data. Panels share their axes.
 
     Parameters

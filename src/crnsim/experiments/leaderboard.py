@@ -11,10 +11,12 @@ from __future__ import annotations
 import base64
 import html
 import math
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import matplotlib as mpl
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -22,6 +24,7 @@ from crnsim.experiments.grid import Grid
 from crnsim.experiments.ranking import COMPARE_METRICS, REFERENCE
 from crnsim.experiments.suite import SuiteScenario
 from crnsim.io import write_atomic, write_parquet
+from crnsim.linestyles import BY_AXIS
 from crnsim.plots import save_figure
 
 TITLE = "crnsim compare: leaderboard"
@@ -171,7 +174,7 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
             mean, lo, hi = (scale * float(r[c]) for c in ("mean", "ci_low", "ci_high"))
             err = None if math.isnan(lo) else [[mean - lo], [hi - mean]]
             bound = bool(notes.get(policy, ""))  # a bound, not a feasible policy: open marker
-            ax.errorbar(
+            bar = ax.errorbar(
                 [mean],
                 [y],
                 xerr=err,
@@ -182,6 +185,7 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
                 capsize=3,
                 lw=1.5,
             )
+            bar[0].set_gid(BY_AXIS)  # the policy is its y tick label
         if REFERENCE in g.index:
             ax.axvline(scale * float(g.loc[REFERENCE, "mean"]), color="0.6", ls="--", lw=0.8)
         ax.set_title(scenarios[k], fontsize="medium")
@@ -198,7 +202,9 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
     )
     if quick:
         title = "QUICK MODE (few, short runs): " + title
-    fig.suptitle(title, fontsize="medium")
+    # Wrapped to the figure's width (about 0.6 em a character), so no word is cut off.
+    chars = int(fig.get_figwidth() * 72 / (0.6 * mpl.rcParams["font.size"]))
+    fig.suptitle(textwrap.fill(title, max(chars, 30)), fontsize="medium")
     return fig
 
 

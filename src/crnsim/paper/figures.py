@@ -40,6 +40,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from crnsim.linestyles import BY_AXIS, line_style
 from crnsim.paper.track_figure import fig1_single_track
 from crnsim.plots import (
     AGE_XLABEL,
@@ -173,6 +174,7 @@ def fig4_peak_age(
                     color=COLORS[i % len(COLORS)],
                     alpha=0.45,
                     zorder=1,
+                    gid=BY_AXIS,  # one run each, over its policy's tick label
                 )
     mean = summary.loc[order, "mean_peak_age"].to_numpy(float)
     lo = summary.loc[order, "ci_low"].to_numpy(float)
@@ -203,14 +205,8 @@ def fig4_peak_age(
                 continue
             k = sub["peak_age"].to_numpy(float)
             share = sub["count"].to_numpy(float)[::-1].cumsum()[::-1] / sub["count"].sum()
-            bx.plot(
-                k,
-                share,
-                marker="o",
-                markersize=2.5,
-                color=COLORS[i % len(COLORS)],
-                label=policy_label(str(p)),
-            )
+            kw = line_style(i, len(order), color=COLORS[i % len(COLORS)])
+            bx.plot(k, share, markersize=2.5, label=policy_label(str(p)), **kw)
         bx.set_yscale("log")
         bx.xaxis.set_major_locator(MaxNLocator(integer=True, nbins=6))
         bx.set_xlabel("Peak age k (update periods)")
@@ -249,8 +245,8 @@ def fig6_targets(
     Each panel has its own scale: live targets on a linear axis with integer ticks; missed
     targets on a log axis (ticks 1, 2, 5, ...), so curves near the floor stay apart. Live
     targets get one line per capacity, unless all capacities share one series (which common
-    random numbers make the usual case). The unobservable floor N̄(1 − p_o)^M is a dashed
-    line, labelled with its value in the legend.
+    random numbers make the usual case). The unobservable floor N̄(1 − p_o)^M is a grey
+    dashed line without markers, labelled with its value in the legend.
 
     Parameters
     ----------
@@ -281,19 +277,12 @@ def fig6_targets(
     for i, cap in enumerate(labels):
         sub = df[df["capacity"] == cap].sort_values("t")
         t = sub["t"].to_numpy(float)
+        # Dashes and offset markers as well as colours: lines that coincide (C = 15 under
+        # C = 10 once both reach the floor) still show both, and greyscale keeps them apart.
+        kw = line_style(i, len(labels), color=COLORS[i % len(COLORS)])
         if not shared:
-            top.plot(
-                t,
-                sub["n_targets"].to_numpy(float),
-                color=COLORS[i % len(COLORS)],
-                label=f"Live, {labels[cap]}",
-            )
-        ax.plot(
-            t,
-            sub["n_missed"].to_numpy(float),
-            color=COLORS[i % len(COLORS)],
-            label=f"Missed, {labels[cap]}",
-        )
+            top.plot(t, sub["n_targets"].to_numpy(float), label=f"Live, {labels[cap]}", **kw)
+        ax.plot(t, sub["n_missed"].to_numpy(float), label=f"Missed, {labels[cap]}", **kw)
     lo_live, hi_live = top.get_ylim()
     top.set_ylim(np.floor(lo_live), np.ceil(hi_live))  # at least two integer ticks
     top.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=4))

@@ -37,21 +37,21 @@ FIGURE_TITLES: dict[str, str] = {
 
 #: What each figure shows, under it.
 FIGURE_CAPTIONS: dict[str, str] = {
-    "fig1_single_track": "Grey: the target's true path; blue: the node's estimate; the filled "
-    "dot is the start and arrows the direction; crosses are true turns. Markers give each "
-    "flag's cause: the track's birth, a turn (an innovation ≥ d_I within 10 CPIs after a true "
-    "turn), the retirement of the track, or another large innovation. The node and target "
-    "are chosen from the data: a pair in which the node flags a large turn.",
+    "fig1_single_track": "Wide grey: the target's true path; thin blue: the node's estimate; "
+    "the filled dot is the start and arrows the direction; crosses are true turns. Markers "
+    "give each flag's cause: the track's birth, a turn (an innovation ≥ d_I within 10 CPIs "
+    "after a true turn), the retirement of the track, or another large innovation. The node "
+    "and target are chosen from the data: a pair in which the node flags a large turn.",
     "fig2_capacity_ecdf": "Time-averaged share of the FC's active tracks whose position error "
     "is under each threshold, mean over runs with its 95% confidence band.",
     "fig3_policy_ecdf": "As Fig. 2, at C = 5, for each selection policy.",
-    "fig4_peak_age": "Left: each run's mean peak age (the age a track had just before an "
-    "update reset it), with quartile boxes and the mean's 95% CI. Right: share of all age "
+    "fig4_peak_age": "Top: each run's mean peak age (the age a track had just before an "
+    "update reset it), with quartile boxes and the mean's 95% CI. Bottom: share of all age "
     "resets whose peak age is at least k, pooled over the sampled runs (log axis).",
     "fig5_mean_age": "Mean age Δ of the FC's active tracks in each update period, mean over runs.",
     "fig6_targets": "Top: live targets. Bottom: missed targets (live targets the FC holds no "
-    "track of), on a log axis; the dashed line is the expected number of targets no node "
-    "can see, N̄(1 − p_o)^M.",
+    "track of), on a log axis; the grey dashed line without markers is the expected number "
+    "of targets no node can see, N̄(1 − p_o)^M.",
 }
 
 #: Provenance keys shown first, with their labels; other keys follow as given.
