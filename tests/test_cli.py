@@ -140,8 +140,11 @@ def test_sweep_writes_runs_and_plots(tmp_path):
     runs = pd.read_parquet(out / "runs.parquet")
     assert len(runs) == 8
     assert {"capacity", "policy", "run", "seed", "mean_error", "mean_peak_age"} <= set(runs)
-    for stem in ("ecdf", "age"):
+    for stem in ("ecdf", "age", "mean_gospa", "mean_error", "frac_under_5m", "mean_missed"):
         assert (out / f"{stem}.png").is_file() and (out / f"{stem}.pdf").is_file()
+    summary = pd.read_csv(out / "summary.csv")
+    assert {"capacity", "policy", "metric", "mean", "ci_low", "ci_high", "n"} <= set(summary)
+    assert (summary["ci_low"] <= summary["mean"]).all() and (summary["n"] == 2).all()
 
 
 def test_reproduce_bad_runs_exit_2(tmp_path):

@@ -42,6 +42,20 @@ def _cell(value: float, fmt: str, *, unit: bool = False) -> str:
     return text if unit else text.removesuffix(" m")
 
 
+def _value(row: Mapping[str, Any], key: str, fmt: str, *, unit: bool = False) -> str:
+    """A metric's cell: its mean, and ``± half`` when the row holds ``<key>_half`` (the
+    half-width of the mean's 95% interval)."""
+    text = _cell(float(row.get(key, math.nan)), fmt)
+    half = float(row.get(f"{key}_half", math.nan))
+    if text != "–" and not math.isnan(half):
+        text += " ± " + _cell(half, fmt)
+    return text + (" m" if unit and fmt.endswith(" m") and text != "–" else "")
+
+
+#: The line under a table whose cells hold intervals.
+INTERVAL_NOTE = "mean ± half-width of its 95% interval across runs (Student's t)"
+
+
 def _symbol(field: str) -> str | None:
     """The paper's symbol of a Scenario field (``update_prob`` → ``P_u``), if it has one."""
     from crnsim.scenario import Scenario
@@ -84,7 +98,9 @@ def summary_table(
         Shown above the table.
     rows
         Each holds the label columns ``labels`` and the metric keys of
-        :data:`METRIC_COLUMNS` (a missing or NaN metric shows as "–").
+        :data:`METRIC_COLUMNS` (a missing or NaN metric shows as "–"), and optionally
+        ``<metric>_half``, the half-width of the metric's 95% interval, shown as
+        ``mean ± half`` with a line saying so under the table.
     labels
         The label columns, in order (e.g. ``["policy"]`` or ``["capacity", "policy"]``).
     note
@@ -93,9 +109,9 @@ def summary_table(
         The terminal's width; the layout is chosen to fit it (see the module doc).
     """
     label_cells = [[_fmt_label(r.get(k, "")) for k in labels] for r in rows]
-    metric_cells = [
-        [_cell(float(r.get(key, math.nan)), fmt) for key, _, _, fmt in METRIC_COLUMNS] for r in rows
-    ]
+    metric_cells = [[_value(r, key, fmt) for key, _, _, fmt in METRIC_COLUMNS] for r in rows]
+    if any(f"{key}_half" in r for r in rows for key, *_ in METRIC_COLUMNS):
+        note = f"{note}\n{INTERVAL_NOTE}" if note else INTERVAL_NOTE
     cells = [a + b for a, b in zip(label_cells, metric_cells, strict=True)]
     metric_headers = [h for _, h, _, _ in METRIC_COLUMNS]
     wrap = [False] * len(labels) + [True] * len(METRIC_COLUMNS)
@@ -146,7 +162,7 @@ def _stacked(
             Text(", ".join(f"{k} {_fmt_label(r.get(k, ''))}" for k in labels), style="bold")
         )
         items = [
-            f"{header.removesuffix(' (m)')} {_cell(float(r.get(key, math.nan)), fmt, unit=True)}"
+            f"{header.removesuffix(' (m)')} {_value(r, key, fmt, unit=True)}"
             for key, header, _, fmt in METRIC_COLUMNS
         ]
         line = "  "

@@ -9,6 +9,12 @@ import pandas as pd
 
 from crnsim.experiments.grid import METRICS, Grid
 from crnsim.experiments.runner import BLOCK_SECONDS, grid_folder, run_grid
+from crnsim.experiments.sweep_figures import (
+    METRIC_ORDER,
+    metric_figure,
+    summary_rows,
+    summary_table,
+)
 from crnsim.io import write_parquet
 from crnsim.plots import facet_figure, save_figure, style
 from crnsim.tables import ecdf_table, series_table
@@ -32,7 +38,14 @@ def run_sweep(
     force: bool = False,
     yes: bool = False,
 ) -> dict[str, Any]:
-    """Run ``grid``; write ``runs.parquet``, ``ecdf.{png,pdf,parquet}`` and ``age.*``.
+    """Run ``grid``; write its tables and figures into ``out``.
+
+    ``runs.parquet`` (one row per run), ``summary.parquet`` and ``summary.csv`` (per grid
+    point, policy and metric: the mean and its 95% interval), ``<metric>.{png,pdf}`` for
+    every metric, GOSPA first (:func:`crnsim.experiments.sweep_figures.metric_figure`: the
+    metric against each grid variable with 95% intervals), ``ecdf.{png,pdf,parquet}`` and
+    ``age.*``. The result's ``rows`` are the terminal table's, with each metric's interval
+    (:func:`crnsim.experiments.sweep_figures.summary_rows`).
 
     ``workers``, ``resume``, ``backend``, ``scheduler``, ``block_seconds``, ``force`` and
     ``yes`` are those of :func:`crnsim.experiments.run_grid`. ``out`` is locked while the
@@ -59,6 +72,9 @@ def run_sweep(
         ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
         write_parquet(ecdf, stage / "ecdf.parquet")
         write_parquet(ages, stage / "age.parquet")
+        summary = summary_table(table, fields)
+        write_parquet(summary, stage / "summary.parquet")
+        summary.to_csv(stage / "summary.csv", index=False)
         # One panel per value of the first grid variable; lines by the rest and the policy.
         facet, rest = (fields[0], fields[1:]) if fields else (None, [])
         key = table.drop_duplicates("combo").set_index("combo")
@@ -72,8 +88,16 @@ def run_sweep(
             ecdf_fig = facet_figure(ecdf, facet, "line", kind="ecdf", title=title, log_x=True)
             save_figure(ecdf_fig, stage, "ecdf")
             save_figure(facet_figure(ages, facet, "line", kind="age", title=title), stage, "age")
-    summary = {
+            for metric in METRIC_ORDER:
+                fig = metric_figure(summary, metric, fields, runs=grid.runs)
+                save_figure(fig, stage, metric)
+    means = {
         label: {k: float(g[k].mean()) for k in METRICS}
         for label, g in table.groupby("combo", sort=False)
     }
-    return {"out": folder.path, "summary": summary, "table": table}
+    return {
+        "out": folder.path,
+        "summary": means,
+        "rows": summary_rows(summary, fields),
+        "table": table,
+    }
