@@ -3,6 +3,11 @@ site_description: Node selection in communication-limited cognitive radar networ
 repo_url: https://github.com/crnsim/crnsim
 docs_dir: docs
 strict: true
+# A link to a missing page or anchor is a warning, so --strict fails on it.
+validation:
+  links:
+    anchors: warn
+    unrecognized_links: warn
 theme:
   name: material
   features:
