@@ -14,7 +14,6 @@ import copy
 import hashlib
 import itertools
 import json
-import pickle
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,16 @@ import numpy as np
 from crnsim import __version__
 from crnsim.engine.jit import source_digest
 from crnsim.errors import ConfigError
+from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its old home
+    PolicyLike,
+    fresh_policy,
+    is_object,
+    policy_digest,
+    policy_key,
+    policy_source,
+    refuse_duplicates,
+    same_policy,
+)
 from crnsim.limits import MAX_SEED, check_seed
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
@@ -65,34 +74,6 @@ def run_seed(root: int, run: int) -> int:
     return int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
-#: What ``Grid(policies=...)`` takes: a spec string (``"ucb:c=2"``), a policy object, a
-#: policy class or a zero-argument factory.
-PolicyLike = Any
-
-
-def policy_digest(policy: PolicyLike) -> str | None:
-    """A hash of a policy object, class or factory as pickled to workers; None for a spec.
-
-    Pickling an object stores its attributes (its hyperparameters) and the import path of its
-    class; a class or function pickles as its import path only.
-
-    Raises
-    ------
-    ConfigError
-        If it cannot be pickled (a lambda, a class defined inside a function, ...).
-    """
-    if isinstance(policy, str):
-        return None
-    try:
-        data = pickle.dumps(policy, protocol=4)
-    except Exception as exc:
-        raise ConfigError(
-            f"policy {label(policy)!r}: cannot be pickled to workers or fingerprinted "
-            f"({type(exc).__name__}: {exc}); define it at the top level of a module"
-        ) from None
-    return hashlib.sha256(data).hexdigest()[:16]
-
-
 @dataclass(frozen=True)
 class Grid:
     """An experiment: points (Scenario overrides) × policies × runs.
@@ -125,6 +106,36 @@ class Grid:
     runs: int
     seed: int = 0
     pairs: list[tuple[int, PolicyLike]] | None = None
+
+    def __post_init__(self) -> None:
+        """TypeError naming an argument of the wrong kind (values are checked by validate)."""
+        if not isinstance(self.base, Scenario):
+            raise TypeError(f"Grid: argument 'base' must be a Scenario, got {_kind_of(self.base)}")
+        if not _is_list(self.points) or not all(isinstance(p, dict) for p in self.points):
+            raise TypeError(
+                "Grid: argument 'points' must be a list of dicts of Scenario fields, got "
+                + _kind_of(self.points)
+            )
+        for point in self.points:
+            if not all(isinstance(k, str) for k in point):
+                raise TypeError(f"Grid: argument 'points': field names must be strings: {point!r}")
+        if not _is_list(self.policies):
+            raise TypeError(
+                "Grid: argument 'policies' must be a list of policies, got "
+                + _kind_of(self.policies)
+            )
+        if self.pairs is not None and (
+            not _is_list(self.pairs)
+            or not all(isinstance(p, tuple | list) and len(p) == 2 for p in self.pairs)
+        ):
+            raise TypeError(
+                "Grid: argument 'pairs' must be a list of (point index, policy), got "
+                + _kind_of(self.pairs)
+            )
+        if self.pairs is not None:
+            for i, _ in self.pairs:
+                if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < len(self.points):
+                    raise ConfigError(f"field 'pairs': point index {i!r} is not a grid point")
 
     def combos(self) -> list[tuple[int, PolicyLike]]:
         """The (point index, policy) combinations to run, in a fixed order, each once."""
@@ -167,24 +178,39 @@ class Grid:
                 f"the grid has {self.n_simulations} simulations (points × policies × runs), "
                 f"more than {MAX_SIMULATIONS}; pass --yes to run it anyway"
             )
+        seen_points: dict[str, int] = {}
         for i in range(len(self.points)):
-            self.scenario(i)
+            key = json.dumps(self.scenario(i).model_dump(), sort_keys=True)
+            if key in seen_points:
+                raise ConfigError(
+                    f"field 'grid': points {seen_points[key]} and {i} are the same scenario "
+                    f"({self.points[i]!r}); give each once"
+                )
+            seen_points[key] = i
         pairs = self.pairs if self.pairs is not None else [(0, p) for p in self.policies]
         if not pairs:
             raise ConfigError("field 'policies': no policies")
         by_label: dict[str, PolicyLike] = {}
-        for _, policy in pairs:
+        keys: dict[str, str] = {}
+        for policy in [*self.policies, *(p for _, p in pairs)]:
             name = label(policy)
             if name in by_label:
                 other = by_label[name]
-                if other is not policy and not _same_policy(other, policy):
+                if other is not policy and not same_policy(other, policy):
                     raise ConfigError(
                         f"field 'policies': two different policies share the label {name!r}; "
                         "give each a distinct name attribute"
                     )
                 continue
             by_label[name] = policy
-            resolve(copy.deepcopy(policy) if _is_object(policy) else policy)
+            built = resolve(copy.deepcopy(policy) if is_object(policy) else policy)
+            keys[name] = policy_key(policy, built)
+        refuse_duplicates(self.policies, keys, "")
+        by_point: dict[int, list[PolicyLike]] = {}
+        for i, policy in self.pairs or ():
+            by_point.setdefault(i, []).append(policy)
+        for i, at_point in by_point.items():
+            refuse_duplicates(at_point, keys, f" at point {i}")
 
     def digests(self) -> dict[str, str]:
         """:func:`policy_digest` of each policy that is not a spec string, by label."""
@@ -195,20 +221,31 @@ class Grid:
                 found[label(policy)] = digest
         return found
 
+    def sources(self) -> dict[str, list[str]]:
+        """:func:`policy_source` (file and hash) of each user's policy, by label."""
+        found = {}
+        for _, policy in self.combos():
+            source = policy_source(policy)
+            if source is not None:
+                found[label(policy)] = list(source)
+        return found
+
     def fingerprint(self) -> str:
         """A hash of everything that determines the results (for --resume).
 
-        Policies count by label and, for objects, classes and factories, by their pickled
-        form (:func:`policy_digest`): an object's hyperparameters count, the code of a user's
-        class does not. crnsim's own code counts by its version and by a hash of its
-        source (:func:`crnsim.engine.jit.source_digest`): results of an edited crnsim,
-        even one that keeps the version number, are never resumed into.
+        Policies count by label; objects, classes and factories by their pickled form too
+        (:func:`policy_digest`: an object's hyperparameters), and every user's policy by a
+        hash of the file of the module that defines it (:meth:`sources`): results of an
+        edited policy are never resumed into. crnsim's own code counts by its version and by
+        a hash of its source (:func:`crnsim.engine.jit.source_digest`): results of an edited
+        crnsim, even one that keeps the version number, are never resumed into.
         """
         doc = {
             "base": self.base.model_dump(),
             "points": self.points,
             "combos": [(i, label(p)) for i, p in self.combos()],
             "policies": self.digests(),
+            "sources": {k: v[1] for k, v in self.sources().items()},
             "seed": self.seed,
             "version": __version__,
             "source": source_digest(),
@@ -219,24 +256,13 @@ class Grid:
         ]
 
 
-def _is_object(policy: PolicyLike) -> bool:
-    """A policy object (not a spec, class or factory)."""
-    return not isinstance(policy, str | type) and hasattr(policy, "select")
+def _is_list(value: object) -> bool:
+    return isinstance(value, list | tuple)
 
 
-def _same_policy(a: PolicyLike, b: PolicyLike) -> bool:
-    if isinstance(a, str) or isinstance(b, str):
-        return False  # equal labels: a string and an object, or the same string (caught before)
-    try:
-        return policy_digest(a) == policy_digest(b)
-    except ConfigError:
-        return False
-
-
-def fresh_policy(policy: PolicyLike) -> PolicyLike:
-    """What one run starts from: a deep copy of a policy object; a spec, class or factory as
-    is (each is built anew). No state passes from one run to another."""
-    return copy.deepcopy(policy) if _is_object(policy) else policy
+def _kind_of(value: object) -> str:
+    shown = repr(value)
+    return f"{type(value).__name__} {shown if len(shown) <= 40 else shown[:37] + '...'}"
 
 
 @dataclass(frozen=True)
@@ -378,6 +404,12 @@ def load_sweep(path: str | Path) -> Grid:
             raise bad(
                 f"field 'grid.{key}': mixed types in one list ({' and '.join(sorted(kinds))})"
             )
+        seen: set[str] = set()
+        for v in values:  # 2 and 2.0 of a float field are one value
+            shown = repr(float(v) if kinds == {"float"} and isinstance(v, int) else v)
+            if shown in seen:
+                raise bad(f"field 'grid.{key}': value {v!r} given twice; give each once")
+            seen.add(shown)
         size *= len(values)
     if size > MAX_POINTS:  # before the product is built
         raise bad(f"field 'grid': {size} points, more than {MAX_POINTS}")
@@ -394,11 +426,16 @@ def load_sweep(path: str | Path) -> Grid:
         except ConfigError as exc:
             raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
         points.append({k: getattr(sc, k) for k in keys})  # 2 of a float field is 2.0
+    keys: dict[str, str] = {}
     for spec in policies:
         try:
-            resolve(spec)
+            keys.setdefault(label(spec), policy_key(spec, resolve(spec)))
         except ConfigError as exc:
             raise bad(f"field 'policies': {exc}") from None
+    try:
+        refuse_duplicates(policies, keys, "")
+    except ConfigError as exc:
+        raise bad(str(exc)) from None
     if runs > MAX_RUNS:
         raise bad(f"field 'runs': must be from 1 to {MAX_RUNS}, got {runs}")
     if seed > MAX_SEED:

@@ -310,7 +310,7 @@ def run_grid(
             folder = stack.enter_context(results_folder(out, force=force, resume=resume))
         store = None
         if isinstance(folder, ResultsFolder):
-            store = Store(folder.path, grid.fingerprint(), resume)
+            store = Store(folder.path, grid.fingerprint(), resume, grid.sources())
         results: dict[str, pd.DataFrame] = {}
         if store is not None and resume:
             for task in tasks:

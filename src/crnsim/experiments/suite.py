@@ -17,9 +17,9 @@ from typing import Any
 import pandas as pd
 
 from crnsim.errors import ConfigError
-from crnsim.experiments.grid import METRICS, Grid, PolicyLike
+from crnsim.experiments.grid import METRICS, Grid, PolicyLike, policy_key
 from crnsim.experiments.ranking import REFERENCE
-from crnsim.policies import available, label, lookup
+from crnsim.policies import available, label, lookup, resolve
 from crnsim.scenario import Scenario, read_toml
 
 
@@ -148,6 +148,10 @@ def suite_grid(
     With ``quick``, runs are at most QUICK["runs"] and CPIs at most QUICK["n_cpi"].
     """
     pols = list(policies)
+    ref = policy_key(REFERENCE, resolve(REFERENCE))
+    for k, p in enumerate(pols):  # "AOI" or "aoi:greedy-matching" is the reference itself
+        if isinstance(p, str) and p.strip() != REFERENCE and _key(p) == ref:
+            pols[k] = REFERENCE
     if REFERENCE not in [label(p) for p in pols]:
         pols.insert(0, REFERENCE)
     points = [dict(s.changes) for s in scenarios]
@@ -165,6 +169,14 @@ def suite_grid(
                 f"scenario {scenarios[i].name!r}: the same as scenario {other!r} with --quick"
             )
     return Grid(base=base, points=points, policies=pols, runs=runs, seed=seed)
+
+
+def _key(spec: str) -> str | None:
+    """:func:`policy_key` of a spec, or None if it does not resolve (refused later)."""
+    try:
+        return policy_key(spec, resolve(spec))
+    except ConfigError:
+        return None
 
 
 def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> list[str]:
