@@ -12,8 +12,9 @@ as a whole is checked by :func:`crnsim.limits.check_memory` before it runs.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Self
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -212,6 +213,23 @@ class Scenario(BaseModel):
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with ``changes`` applied."""
         return Scenario(**{**self.model_dump(), **changes})
+
+    def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> Self:
+        """A copy; with ``update``, a validated one (as :meth:`replace`): pydantic's own
+        skips validation, and a Scenario never exists unvalidated."""
+        if update is None:
+            return super().model_copy(deep=deep)
+        if not isinstance(update, Mapping):
+            raise TypeError(
+                f"Scenario.model_copy: argument 'update' must be a mapping of Scenario fields, "
+                f"got {type(update).__name__}"
+            )
+        return type(self)(**{**self.model_dump(), **update})
+
+    @classmethod
+    def model_construct(cls, _fields_set: set[str] | None = None, **values: Any) -> Self:
+        """A validated Scenario, as ``Scenario(**values)`` (pydantic's own skips validation)."""
+        return cls(**values)
 
     @classmethod
     def from_toml(cls, path: str | Path, **overrides: Any) -> Scenario:

@@ -10,6 +10,7 @@ the capacity, so for one seed every policy faces the same targets and the same m
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,7 +103,7 @@ def policy_name(policy: Any) -> str:
 
 
 def simulate(
-    scenario: Scenario | None = None,
+    scenario: Scenario | str | Mapping[str, Any] | None = None,
     policy: str | Policy = "aoi",
     seed: int = 0,
     trace: bool = False,
@@ -113,7 +114,9 @@ def simulate(
     Parameters
     ----------
     scenario
-        The configuration; defaults to ``Scenario()`` (the paper's Table I).
+        The configuration: a Scenario, the name of a preset (``"paper"``, ``"tight"``, ...:
+        the scenarios of ``crnsim compare``) or a mapping of Scenario fields; defaults to
+        ``Scenario()`` (the paper's Table I). Anything else is a TypeError.
     policy
         A policy spec (``"aoi"``, ``"ucb:c=2"``, ``"mymodule:MyPolicy"``, ...) or an object
         with ``select(view, rng)``. ``reset()`` is called on it first, if present.
@@ -127,9 +130,43 @@ def simulate(
     """
     check_engine(engine)
     seed = check_seed(seed)  # before any work: an int in [0, 2**64 - 1], never None
-    sc = scenario if scenario is not None else Scenario()
+    sc = as_scenario(scenario)
     check_memory(sc, trace=trace)
     return simulate_group([sc], [policy], seed, trace=trace)[0]
+
+
+def as_scenario(value: Any, name: str = "scenario") -> Scenario:
+    """``value`` as a validated Scenario: a Scenario, None (the paper's), the name of a
+    scenario of ``crnsim compare``'s suite (``"paper"``, ``"tight"``, ...) or a mapping of
+    Scenario fields.
+
+    Raises
+    ------
+    TypeError
+        Anything else, naming the argument.
+    ConfigError
+        An unknown preset name or a bad field.
+    """
+    if value is None:
+        return Scenario()
+    if isinstance(value, Scenario):
+        return value
+    if isinstance(value, str):
+        from crnsim.experiments.suite import SUITE
+
+        key = value.strip().lower()
+        if key not in SUITE:
+            raise ConfigError(f"{name}: unknown preset {value!r} (choose from {', '.join(SUITE)})")
+        return SUITE[key].scenario()
+    if isinstance(value, Mapping):
+        bad = [k for k in value if not isinstance(k, str)]
+        if bad:
+            raise TypeError(f"argument {name!r}: field names must be strings, got {bad[0]!r}")
+        return Scenario(**value)
+    raise TypeError(
+        f"argument {name!r} must be a crnsim.Scenario, a preset name or a mapping of Scenario "
+        f"fields, got {type(value).__name__}"
+    )
 
 
 #: Accepted values of ``engine`` (all run the same engine; kept so old calls still work).

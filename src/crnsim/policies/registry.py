@@ -15,8 +15,13 @@ A *policy spec* names a policy with its options wherever crnsim accepts a policy
 Names and option keys are case-insensitive (a key matches the factory's parameter of that
 name in any case); values and import paths are not. A head (the
 text before the first colon) that is a registered name is that policy; any other head is a
-module to import, and ``attr`` (dotted) is looked up in it: a class or zero-argument factory
-(called with the options as keyword arguments) or a policy object (taken as is; no options).
+module to import, and ``attr`` (dotted) is looked up in it: a policy class (a subclass of
+:class:`~crnsim.policies.BasePolicy`, or any class with a ``select`` method; called with the
+options as keyword arguments), a factory registered with :func:`register`, or a policy
+object (taken as is; no options). Anything else (a function, a class without ``select``) is
+refused before it is called, and option values are literals only (numbers, bools, strings).
+Importing the module runs its top-level code, as ``import`` always does: a spec names code
+to trust like a script.
 
 Third-party packages register policies through the entry-point group ``crnsim.policies``:
 each entry point's name is the policy's name and its object the factory, e.g. in
@@ -254,6 +259,12 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
 
     ``label`` names the policy in every error (a ConfigError of one line).
     """
+    for key, value in options.items():
+        if not isinstance(value, bool | int | float | str):
+            raise ConfigError(
+                f"policy {label!r}: option {key!r} must be a number, a bool or a string, "
+                f"got {type(value).__name__}"
+            )
     accepted = _accepted(factory)
     if accepted is not None:
         by_lower = {name.lower(): name for name in accepted}
@@ -340,9 +351,36 @@ def from_spec(spec: Spec) -> Any:
         if options:
             raise ConfigError(f"policy {spec.text!r}: {attr} is a policy object: no options")
         return check_is_policy(obj, spec.text)
-    if not callable(obj):
-        raise ConfigError(f"policy {spec.text!r}: {attr} is neither a policy nor a factory")
+    if not (is_policy_class(obj) or (callable(obj) and registered_name(obj) is not None)):
+        raise ConfigError(
+            f"policy {spec.text!r}: {module}:{attr} is not a policy (a class with a "
+            "select(view, rng) method, or a factory registered with crnsim.policies.register); "
+            "refused before calling it"
+        )
     return build(obj, options, spec.text)
+
+
+def is_policy_class(obj: Any) -> bool:
+    """Whether ``obj`` is a policy class: a subclass of BasePolicy, or any class whose
+    ``select`` method takes ``(view, rng)`` (``selectors:DefaultSelector``'s does not).
+    Checked on the class, so nothing of it runs."""
+    if not isinstance(obj, type):
+        return False
+    from crnsim.policies.base import BasePolicy
+
+    try:
+        if issubclass(obj, BasePolicy):
+            return True
+        select = inspect.getattr_static(obj, "select", None)
+        args: tuple[None, ...] = (None, None, None)  # self, view, rng
+        if isinstance(select, staticmethod | classmethod):
+            select, args = select.__func__, args[isinstance(select, staticmethod) :]
+        if not inspect.isfunction(select):
+            return False
+        inspect.signature(select).bind(*args)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def resolve(spec: Any) -> Any:
@@ -359,7 +397,14 @@ def resolve(spec: Any) -> Any:
     """
     if isinstance(spec, str):
         return from_spec(parse_spec(spec))
-    if isinstance(spec, type) or (callable(spec) and not hasattr(spec, "select")):
+    if isinstance(spec, type):
+        if not is_policy_class(spec):
+            raise ConfigError(
+                f"policy {label(spec)!r}: the class has no select(view, rng) method; refused "
+                "before calling it"
+            )
+        return build(spec, {}, label(spec))
+    if callable(spec) and not hasattr(spec, "select"):
         return build(spec, {}, label(spec))
     return check_is_policy(spec, label(spec))
 
