@@ -15,7 +15,6 @@ then selected from ``W`` is the policy's ``method``: one of the interchangeable 
 
 from __future__ import annotations
 
-import math
 from collections import namedtuple
 from enum import IntEnum
 from typing import TYPE_CHECKING, Any
@@ -203,11 +202,25 @@ def aoi_weights(
     return w, nw
 
 
+#: Largest ``quality`` (b): reported variances stay within about [1e-26, 1e172] m² for every
+#: scenario in range (variance_scale / Gamma(variance_shape) and the filter's variance), so
+#: σ^b stays positive and I_j / σ^b finite (I_j ≤ 1e14, α̃ ≤ 1e6) for b ≤ 4 (docs/policies.md).
+QUALITY_MAX = 4.0
+#: Range of α, β, γ given as options: the Scenario fields' own range.
+WEIGHT_MAX = 1e6
+
+
 def _finite_or_none(value: object, name: str) -> None:
     if value is None:
         return
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(f"option {name!r} of policy 'aoi' must be a finite number, got {value!r}")
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not -WEIGHT_MAX <= value <= WEIGHT_MAX
+    ):
+        raise ConfigError(
+            f"option {name!r} of policy 'aoi' must be a number in [-1e6, 1e6], got {value!r}"
+        )
 
 
 #: The compiled state: (α, β, γ, age offset, index code, b) (6,) and the method's code (1,).
@@ -293,8 +306,11 @@ class AoI(BasePolicy):
                 f"unknown index {self.index!r} for policy 'aoi' (choose from {', '.join(INDICES)})"
             )
         q = self.quality
-        if isinstance(q, bool) or not isinstance(q, int | float) or not math.isfinite(q) or q < 0:
-            raise ConfigError(f"option 'quality' of policy 'aoi' must be a number >= 0, got {q!r}")
+        if isinstance(q, bool) or not isinstance(q, int | float) or not 0 <= q <= QUALITY_MAX:
+            raise ConfigError(
+                f"option 'quality' of policy 'aoi' must be a number in [0, {QUALITY_MAX:g}], "
+                f"got {q!r}"
+            )
         for name in ("alpha", "beta", "gamma"):
             _finite_or_none(getattr(self, name), name)
 

@@ -203,6 +203,10 @@ class DistRandom(_Distributed):
                        block=draw_block, run=run_random)  # fmt: skip
 
 
+#: Largest step η: the thresholds θ_k ≤ 1 + η × update periods stay finite.
+ETA_MAX = 1e6
+
+
 class AoII(_Distributed):
     """Age of Incorrect Information pushes, rate-limited to δ = C/M (see the module doc).
 
@@ -220,8 +224,10 @@ class AoII(_Distributed):
     def validate(self) -> None:
         super().validate()
         e = self.eta
-        if isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) or e <= 0:
-            raise ConfigError(f"option 'eta' of policy 'aoii' must be a number > 0, got {e!r}")
+        if isinstance(e, bool) or not isinstance(e, int | float) or not 0 < e <= ETA_MAX:
+            raise ConfigError(
+                f"option 'eta' of policy 'aoii' must be a number in (0, {ETA_MAX:g}], got {e!r}"
+            )
 
     def kernels(self, setting: Setting) -> Kernels:
         """The compiled form; K[t] may hold up to M nodes."""

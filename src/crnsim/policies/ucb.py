@@ -35,12 +35,20 @@ if TYPE_CHECKING:
 REWARDS = ("sum", "mean")
 
 
+#: Largest exploration constant c: the index μ_k + c √(2 ln t / n_k) stays finite (rewards are
+#: at most about 1e26 per track, ln t ≤ ln 1e7).
+C_MAX = 1e6
+
+
 def check_ucb_options(c: object, reward: object) -> None:
     """Raise :class:`ConfigError` naming the bad value if ``c`` or ``reward`` is invalid."""
     if reward not in REWARDS:
         raise ConfigError(f"unknown UCB reward {reward!r} (choose from {', '.join(REWARDS)})")
-    if isinstance(c, bool) or not isinstance(c, numbers.Real) or not math.isfinite(c) or c < 0:
-        raise ConfigError(f"UCB exploration constant c must be a finite number >= 0, got {c!r}")
+    if isinstance(c, bool) or not isinstance(c, numbers.Real) or not 0 <= c <= C_MAX:
+        raise ConfigError(
+            f"option 'c' of policy 'ucb' (the exploration constant) must be a number in "
+            f"[0, {C_MAX:g}], got {c!r}"
+        )
 
 
 @njit
