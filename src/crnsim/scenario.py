@@ -227,7 +227,9 @@ class Scenario(BaseModel):
         return type(self)(**{**self.model_dump(), **update})
 
     @classmethod
-    def model_construct(cls, _fields_set: set[str] | None = None, **values: Any) -> Self:
+    def model_construct(  # type: ignore[override]
+        cls, _fields_set: set[str] | None = None, **values: Any
+    ) -> Self:
         """A validated Scenario, as ``Scenario(**values)`` (pydantic's own skips validation)."""
         return cls(**values)
 

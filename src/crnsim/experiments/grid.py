@@ -426,14 +426,14 @@ def load_sweep(path: str | Path) -> Grid:
         except ConfigError as exc:
             raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
         points.append({k: getattr(sc, k) for k in keys})  # 2 of a float field is 2.0
-    keys: dict[str, str] = {}
+    policy_keys: dict[str, str] = {}
     for spec in policies:
         try:
-            keys.setdefault(label(spec), policy_key(spec, resolve(spec)))
+            policy_keys.setdefault(label(spec), policy_key(spec, resolve(spec)))
         except ConfigError as exc:
             raise bad(f"field 'policies': {exc}") from None
     try:
-        refuse_duplicates(policies, keys, "")
+        refuse_duplicates(policies, policy_keys, "")
     except ConfigError as exc:
         raise bad(str(exc)) from None
     if runs > MAX_RUNS:

@@ -105,6 +105,7 @@ def policy_source(policy: PolicyLike) -> tuple[str, str] | None:
     Only that module's file counts, not the modules it imports.
     """
     target: Any = policy
+    module: Any
     if isinstance(policy, str):
         try:
             spec = parse_spec(policy)

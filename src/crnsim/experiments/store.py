@@ -146,11 +146,13 @@ class Store:
         try:
             table, doc = _read(path)
         except Exception:  # a file cut short or garbled: the task runs again
-            return self._again(path, "cannot be read")
+            self._again(path, "cannot be read")
+            return None
         if not isinstance(doc, dict) or doc.get("sha256") != table_digest(
             table, {k: v for k, v in doc.items() if k != "sha256"}
         ):
-            return self._again(path, "does not verify (damaged)")
+            self._again(path, "does not verify (damaged)")
+            return None
         if doc.get("fingerprint") != self.fingerprint:
             raise ConfigError(
                 f"{path}: a task of another grid or seed (fingerprint "
@@ -162,7 +164,8 @@ class Store:
         if {k: v for k, v in doc.items() if k != "sha256"} != expected or not _rows_match(
             table, task
         ):
-            return self._again(path, "holds rows of another task")
+            self._again(path, "holds rows of another task")
+            return None
         return table
 
     def _again(self, path: Path, why: str) -> None:

@@ -44,7 +44,7 @@ def check_ucb_options(c: object, reward: object) -> None:
     """Raise :class:`ConfigError` naming the bad value if ``c`` or ``reward`` is invalid."""
     if reward not in REWARDS:
         raise ConfigError(f"unknown UCB reward {reward!r} (choose from {', '.join(REWARDS)})")
-    if isinstance(c, bool) or not isinstance(c, numbers.Real) or not 0 <= c <= C_MAX:
+    if isinstance(c, bool) or not isinstance(c, numbers.Real) or not 0 <= float(c) <= C_MAX:
         raise ConfigError(
             f"option 'c' of policy 'ucb' (the exploration constant) must be a number in "
             f"[0, {C_MAX:g}], got {c!r}"
