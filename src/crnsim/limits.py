@@ -13,6 +13,7 @@ a run that would need more memory than the machine has available, before any wor
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -42,6 +43,11 @@ BYTES_PER_TRACE_TARGET_CPI = 150.0
 BYTES_PER_TRACE_CPI_NODE = 30.0
 #: Fixed overhead of a run.
 BYTES_BASE = 4 * 2**20
+#: Each further fusion center of a network group (members sharing one node stage): its
+#: fixed state (policy, filters, buffers; measured ~35 KiB) and, per (target id, node), its
+#: track state (measured ~12 bytes); its record counts per (update period, live target).
+BYTES_PER_MEMBER = 64 * 2**10
+BYTES_PER_MEMBER_ID_NODE = 16.0
 
 GIB = 2**30
 
@@ -107,6 +113,19 @@ def estimate_bytes(sc: Scenario, *, trace: bool = False) -> float:
     return float(total)
 
 
+def member_bytes(sc: Scenario) -> float:
+    """About how many bytes one more fusion center on a shared network needs (an upper
+    estimate): a group of K members costs one run's :func:`estimate_bytes` plus K − 1 times
+    this."""
+    n = expected_sizes(sc)
+    live = n["target_cpis"] / sc.n_cpi
+    return float(
+        BYTES_PER_MEMBER
+        + BYTES_PER_PERIOD_TARGET * n["update_periods"] * live
+        + BYTES_PER_MEMBER_ID_NODE * n["target_ids"] * sc.n_nodes
+    )
+
+
 def available_memory() -> int:
     """Bytes of memory this process can still get: MemAvailable, or the cgroup's limit."""
     found = []
@@ -135,14 +154,22 @@ def available_memory() -> int:
 
 
 def check_memory(
-    sc: Scenario, *, trace: bool = False, copies: int = 1, what: str = "this scenario"
+    sc: Scenario,
+    *,
+    trace: bool = False,
+    copies: int = 1,
+    what: str = "this scenario",
+    members: Sequence[Scenario] = (),
+    extra: float = 0.0,
 ) -> float:
     """Refuse (ConfigError) a run whose estimate × ``copies`` exceeds the available memory.
 
-    ``copies`` is the number of runs held at once (one per worker of a sweep). Returns the
-    estimate of one run, in bytes.
+    ``copies`` is the number of runs held at once (one per worker of a sweep); ``members``
+    the other fusion centers sharing the run's network (a grid task's group), each counted
+    by :func:`member_bytes`; ``extra`` bytes more per copy (an environment's observation
+    buffers). Returns the estimate of one copy, in bytes.
     """
-    need = estimate_bytes(sc, trace=trace)
+    need = estimate_bytes(sc, trace=trace) + sum(member_bytes(m) for m in members) + extra
     have = available_memory()
     if need * copies > have:
         live = expected_sizes(sc)["target_cpis"] / sc.n_cpi
@@ -151,7 +178,8 @@ def check_memory(
         raise ConfigError(
             f"{what} needs about {_gib(need * copies)} of memory{per} "
             f"({sc.n_nodes} nodes × ~{shown} live targets × "
-            f"{sc.n_cpi} CPIs{', traced' if trace else ''}), this machine has "
+            f"{sc.n_cpi} CPIs{', traced' if trace else ''}"
+            f"{f', {len(members) + 1} fusion centers' if members else ''}), this machine has "
             f"{_gib(have)} available; see docs/reliability.md"
         )
     return need

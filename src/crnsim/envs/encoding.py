@@ -43,6 +43,10 @@ Observation = dict[str, np.ndarray]
 ACTIONS = ("multi-binary", "scores")
 #: Default ``max_tracks`` (observation padding).
 MAX_TRACKS = 64
+#: Largest ``max_tracks``: far above any scenario's live targets, and bounded so that an
+#: observation's size is checked before it is allocated (its memory by
+#: :func:`observation_bytes`).
+MAX_TRACKS_LIMIT = 100_000
 #: The observation's keys, in order.
 KEYS = (
     "ages",
@@ -64,10 +68,22 @@ def check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
 
 
 def check_max_tracks(value: Any) -> int:
-    """``max_tracks`` as an int ≥ 1; else a one-line ConfigError naming it."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ConfigError(f"max_tracks: expected an integer >= 1, got {value!r}")
+    """``max_tracks`` as an int in [1, MAX_TRACKS_LIMIT]; else a one-line ConfigError."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | np.integer)
+        or not 1 <= value <= MAX_TRACKS_LIMIT
+    ):
+        raise ConfigError(
+            f"max_tracks: expected an integer from 1 to {MAX_TRACKS_LIMIT}, got {value!r}"
+        )
     return int(value)
+
+
+def observation_bytes(n_nodes: int, max_tracks: int) -> float:
+    """Bytes of one observation: (M, T) visibility and variances, (T,) ages, mask and track
+    variances, (M,) availability."""
+    return float(n_nodes * max_tracks * 9 + max_tracks * 17 + n_nodes + 64)
 
 
 def check_scenario(value: Any) -> Scenario:

@@ -18,9 +18,11 @@ from crnsim.envs.encoding import (
     check_max_tracks,
     check_scenario,
     observation,
+    observation_bytes,
     to_selection,
 )
 from crnsim.envs.rewards import REWARDS, PeriodScorer, StepReports, reward_of
+from crnsim.limits import check_memory
 from crnsim.policies.base import View
 from crnsim.scenario import Scenario
 
@@ -76,6 +78,12 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
         self.action = check_choice(action, "action", ACTIONS)
         self.scenario = sc
         m = sc.n_nodes
+        # The episode's run, and the observations: the one held, the one made and its parts.
+        check_memory(
+            sc,
+            what="NodeSelectionEnv's episode",
+            extra=4 * observation_bytes(m, self.max_tracks),
+        )
         self.n_nodes, self.capacity = m, min(sc.capacity, m)
         t = self.max_tracks
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
@@ -100,6 +108,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
         self._obs: Observation | None = None
         self._done = False
         self._warned = False
+        self._selections: list[np.ndarray] = []  # of this episode: replayed when unpickled
 
     def _observe(self, view: View) -> tuple[Observation, int]:
         obs, dropped = observation(view, self.max_tracks)
@@ -123,6 +132,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
         self.scorer = PeriodScorer(self.episode)
         self.view = self.episode.reset()
         self._done = False
+        self._selections = []
         if self.view is None:  # a run without an update period: one empty, final step
             obs = self.observation_space.sample()
             for value in obs.values():
@@ -146,6 +156,7 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
         selected, repaired = to_selection(action, view.available, view.capacity, self.action)
         i = ep.period
         nxt = ep.step(selected)
+        self._selections.append(np.array(selected, dtype=np.intp))
         info = self.scorer(i)
         reward = reward_of(info, self.reward)
         reports = ep.reports()
@@ -160,6 +171,31 @@ class NodeSelectionEnv(gym.Env[Observation, np.ndarray]):
             return self._obs, reward, False, True, info
         self._obs, info["tracks_dropped"] = self._observe(nxt)
         return self._obs, reward, False, False, info
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What pickling and deep-copying keep: everything but the running episode, which
+        counts by its seed and the selections made so far (the engine's generators cannot
+        be pickled)."""
+        state = self.__dict__.copy()
+        for key in ("episode", "view", "scorer"):
+            state.pop(key, None)
+        state["_episode_seed"] = None if self.episode is None else self.episode.seed
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Replay the episode to the same period: the engine is deterministic, so the copy
+        goes on exactly as the original would."""
+        seed = state.pop("_episode_seed")
+        self.__dict__.update(state)
+        self.episode, self.view = None, None
+        if seed is None:
+            return
+        self.episode = Episode(self.scenario, seed)
+        self.scorer = PeriodScorer(self.episode)
+        view = self.episode.reset()
+        for selected in self._selections:
+            view = self.episode.step(selected)
+        self.view = view
 
     def action_masks(self) -> np.ndarray:
         """Which choices are allowed, in sb3-contrib's ``MaskablePPO`` layout.

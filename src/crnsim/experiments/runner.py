@@ -40,7 +40,13 @@ from crnsim.experiments.grid import SERIES, THRESHOLDS, Grid, Task, make_tasks
 from crnsim.experiments.pool import POOL_RETRIES, close_pool, local_pool, note, run_local
 from crnsim.experiments.store import Store
 from crnsim.io import ResultsFolder, check_output, results_folder
-from crnsim.limits import cap_workers, check_memory, estimate_bytes, usable_cores
+from crnsim.limits import (
+    cap_workers,
+    check_memory,
+    estimate_bytes,
+    member_bytes,
+    usable_cores,
+)
 from crnsim.policies import label
 from crnsim.scenario import Scenario
 
@@ -158,13 +164,15 @@ def row_bytes(sc: Scenario) -> float:
 
 
 def check_grid_memory(grid: Grid, n_workers: int) -> None:
-    """Refuse a grid whose runs (one per worker at a time) and rows exceed the memory."""
-    worst, rows = grid.scenario(0), 0.0
-    for i, _ in grid.combos():
-        sc = grid.scenario(i)
-        rows += row_bytes(sc) * grid.runs
-        if estimate_bytes(sc) > estimate_bytes(worst):
-            worst = sc
+    """Refuse a grid whose tasks (one per worker at a time, each a network group with all
+    its fusion centers) and rows exceed the memory."""
+    rows, worst, worst_need = 0.0, [grid.scenario(0)], -1.0
+    for group in make_tasks(grid).groups:
+        scenarios = [grid.scenario(i) for i, *_ in group]
+        rows += sum(row_bytes(sc) for sc in scenarios) * grid.runs
+        need = estimate_bytes(scenarios[0]) + sum(member_bytes(sc) for sc in scenarios[1:])
+        if need > worst_need:
+            worst, worst_need = scenarios, need
     from crnsim.limits import GIB, available_memory
 
     if rows > available_memory():
@@ -172,7 +180,8 @@ def check_grid_memory(grid: Grid, n_workers: int) -> None:
             f"the grid's {grid.n_simulations} result rows need about {rows / GIB:.3g} GiB of "
             "memory, more than this machine has available; see docs/reliability.md"
         )
-    check_memory(worst, copies=n_workers, what="a grid point")
+    what = "a grid point" if len(worst) == 1 else "a grid task (one network's fusion centers)"
+    check_memory(worst[0], copies=n_workers, what=what, members=worst[1:])
 
 
 BACKENDS = ("local", "dask")
