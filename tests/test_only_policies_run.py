@@ -72,7 +72,16 @@ def test_policy_classes_and_registered_factories_still_resolve():
     class NoSelect:
         pass
 
-    assert is_policy_class(StaticSelect) and not is_policy_class(NoSelect)
+    class KernelsOnly:  # a compiled policy: kernels(setting), no select
+        def kernels(self, setting):
+            return None
+
+    class WrongKernels:
+        def kernels(self):
+            return None
+
+    assert is_policy_class(StaticSelect) and is_policy_class(KernelsOnly)
+    assert not is_policy_class(NoSelect) and not is_policy_class(WrongKernels)
     with pytest.raises(ConfigError, match="no select"):
         resolve(NoSelect)
 

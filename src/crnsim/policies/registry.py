@@ -347,23 +347,28 @@ def from_spec(spec: Spec) -> Any:
     if spec.bare is not None:
         raise ConfigError(f"policy {spec.text!r}: option {spec.bare!r} must be key=value")
     obj = _import(module, attr, spec.text)
-    if not isinstance(obj, type) and callable(getattr(obj, "select", None)):
+    if not isinstance(obj, type) and any(callable(getattr(obj, h, None)) for h in _HOOKS):
         if options:
             raise ConfigError(f"policy {spec.text!r}: {attr} is a policy object: no options")
         return check_is_policy(obj, spec.text)
     if not (is_policy_class(obj) or (callable(obj) and registered_name(obj) is not None)):
         raise ConfigError(
             f"policy {spec.text!r}: {module}:{attr} is not a policy (a class with a "
-            "select(view, rng) method, or a factory registered with crnsim.policies.register); "
-            "refused before calling it"
+            "select(view, rng) or kernels(setting) method, or a factory registered with "
+            "crnsim.policies.register); refused before calling it"
         )
     return build(obj, options, spec.text)
 
 
+#: A policy's hooks and how many arguments each takes after ``self``.
+_HOOKS = {"select": 2, "kernels": 1}
+
+
 def is_policy_class(obj: Any) -> bool:
     """Whether ``obj`` is a policy class: a subclass of BasePolicy, or any class whose
-    ``select`` method takes ``(view, rng)`` (``selectors:DefaultSelector``'s does not).
-    Checked on the class, so nothing of it runs."""
+    ``select`` takes ``(view, rng)`` or whose ``kernels`` takes ``(setting)``
+    (``selectors:DefaultSelector``'s ``select`` does not). Checked on the class, so nothing
+    of it runs."""
     if not isinstance(obj, type):
         return False
     from crnsim.policies.base import BasePolicy
@@ -371,13 +376,20 @@ def is_policy_class(obj: Any) -> bool:
     try:
         if issubclass(obj, BasePolicy):
             return True
-        select = inspect.getattr_static(obj, "select", None)
-        args: tuple[None, ...] = (None, None, None)  # self, view, rng
-        if isinstance(select, staticmethod | classmethod):
-            select, args = select.__func__, args[isinstance(select, staticmethod) :]
-        if not inspect.isfunction(select):
-            return False
-        inspect.signature(select).bind(*args)
+    except TypeError:
+        return False
+    return any(_takes(inspect.getattr_static(obj, h, None), n) for h, n in _HOOKS.items())
+
+
+def _takes(method: Any, n: int) -> bool:
+    """Whether ``method`` (as found on a class) is a function callable with ``n`` arguments."""
+    args: tuple[None, ...] = (None,) * (n + 1)  # self first
+    if isinstance(method, staticmethod | classmethod):
+        method, args = method.__func__, args[isinstance(method, staticmethod) :]
+    if not inspect.isfunction(method):
+        return False
+    try:
+        inspect.signature(method).bind(*args)
     except (TypeError, ValueError):
         return False
     return True
@@ -400,8 +412,8 @@ def resolve(spec: Any) -> Any:
     if isinstance(spec, type):
         if not is_policy_class(spec):
             raise ConfigError(
-                f"policy {label(spec)!r}: the class has no select(view, rng) method; refused "
-                "before calling it"
+                f"policy {label(spec)!r}: the class has no select(view, rng) or "
+                "kernels(setting) method; refused before calling it"
             )
         return build(spec, {}, label(spec))
     if callable(spec) and not hasattr(spec, "select"):
