@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 import crnsim
 from crnsim.cli import app
 from crnsim.errors import ConfigError
-from crnsim.experiments import Grid, load_sweep, make_tasks, run_grid
+from crnsim.experiments import Grid, load_sweep, run_grid
 from crnsim.policies import (
     UCB,
     AoI,
@@ -124,8 +124,8 @@ def test_labels_and_the_resume_fingerprint(mymod) -> None:
     )
     assert grid(["ucb"]).fingerprint() != grid([UCB]).fingerprint()  # a string or a class
     g = grid([mymod.LeastPolledNoReset(), mymod.LeastPolledNoReset()])
-    g.validate()  # the same policy twice: run once
-    assert len({m[2] for t in make_tasks(g) for m in t.members}) == 1
+    with pytest.raises(ConfigError, match="'mymod:LeastPolledNoReset' is given twice"):
+        g.validate()  # the same policy twice is refused (it used to run once, silently)
     a, b = mymod.LeastPolledNoReset(), mymod.LeastPolledNoReset()
     b.counts_ = [1]
     with pytest.raises(ConfigError, match="two different policies share the label"):
