@@ -25,6 +25,7 @@ from crnsim.node_history import NodeHistory, simulate_nodes
 from crnsim.nodes import NodeBlock, NodeStage, NodeTracks
 from crnsim.policies import Full, Policy, resolve
 from crnsim.policies.base import ENGINE
+from crnsim.presets import SUITE
 from crnsim.scenario import Scenario
 from crnsim.targets import TargetHistory, simulate_targets
 
@@ -152,8 +153,6 @@ def as_scenario(value: Any, name: str = "scenario") -> Scenario:
     if isinstance(value, Scenario):
         return value
     if isinstance(value, str):
-        from crnsim.experiments.suite import SUITE
-
         key = value.strip().lower()
         if key not in SUITE:
             raise ConfigError(f"{name}: unknown preset {value!r} (choose from {', '.join(SUITE)})")

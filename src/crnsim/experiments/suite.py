@@ -10,9 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
@@ -20,38 +18,8 @@ from crnsim.errors import ConfigError
 from crnsim.experiments.grid import METRICS, Grid, PolicyLike, policy_key
 from crnsim.experiments.ranking import REFERENCE
 from crnsim.policies import available, label, lookup, resolve
+from crnsim.presets import SUITE, SuiteScenario
 from crnsim.scenario import Scenario, read_toml
-
-
-@dataclass(frozen=True)
-class SuiteScenario:
-    """A named scenario of the suite: overrides of the paper's defaults, and why."""
-
-    name: str
-    changes: dict[str, Any]
-    stresses: str
-    source: str = "suite"  # or the scenario file it was read from
-
-    def scenario(self) -> Scenario:
-        return Scenario(**self.changes)
-
-
-#: The standard suite (docs/policies.md): the paper's defaults (Table I, C = 5, 2,000 CPIs)
-#: with one change each.
-SUITE: dict[str, SuiteScenario] = {
-    s.name: s
-    for s in (
-        SuiteScenario("paper", {}, "the paper's setting"),
-        SuiteScenario("tight", {"capacity": 2}, "severe bandwidth limit"),
-        SuiteScenario("maneuvering", {"turn_prob": 0.05}, "frequent turns"),
-        SuiteScenario("dense", {"birth_rate": 0.3}, "many targets"),
-        SuiteScenario("sparse", {"observe_prob": 0.1}, "few nodes see each target"),
-        SuiteScenario(
-            "large", {"n_nodes": 60, "capacity": 10, "birth_rate": 0.4}, "a larger network"
-        ),
-        SuiteScenario("poor-sensors", {"variance_scale": 10.0}, "noisy nodes"),
-    )
-}
 
 #: ``--quick``: at most this many runs of this many CPIs per (scenario, policy).
 QUICK = {"runs": 5, "n_cpi": 500}

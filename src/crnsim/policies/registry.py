@@ -365,19 +365,14 @@ _HOOKS = {"select": 2, "kernels": 1}
 
 
 def is_policy_class(obj: Any) -> bool:
-    """Whether ``obj`` is a policy class: a subclass of BasePolicy, or any class whose
+    """Whether ``obj`` is a policy class: any class (a subclass of BasePolicy among them) whose
     ``select`` takes ``(view, rng)`` or whose ``kernels`` takes ``(setting)``
     (``selectors:DefaultSelector``'s ``select`` does not). Checked on the class, so nothing
     of it runs."""
     if not isinstance(obj, type):
         return False
-    from crnsim.policies.base import BasePolicy
-
-    try:
-        if issubclass(obj, BasePolicy):
-            return True
-    except TypeError:
-        return False
+    # Structural: a BasePolicy subclass has BasePolicy's select(view, rng) at least (the
+    # policies' base module imports this one, so it is not imported back here).
     return any(_takes(inspect.getattr_static(obj, h, None), n) for h, n in _HOOKS.items())
 
 
