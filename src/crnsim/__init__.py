@@ -10,6 +10,8 @@ fusion center hears only C of them per update period, chosen by a selection poli
 True
 """
 
+# First: in the crnsim command, a Ctrl-C during the imports is one line and exit status 130.
+import crnsim.interrupts  # noqa: F401  (isort: skip)
 from importlib.metadata import PackageNotFoundError, version
 
 try:  # one source of the version: the package metadata (pyproject.toml)
@@ -17,7 +19,7 @@ try:  # one source of the version: the package metadata (pyproject.toml)
 except PackageNotFoundError:  # pragma: no cover - run from a source tree, not installed
     __version__ = "0+unknown"
 
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, PolicyError
 from crnsim.scenario import Scenario
 from crnsim.simulation import RunResult, simulate
 
@@ -32,4 +34,4 @@ except Exception as _exc:  # pragma: no cover - a broken gymnasium install
 
     _warnings.warn(f"crnsim: Gymnasium environment not registered: {_exc}", stacklevel=2)
 
-__all__ = ["ConfigError", "RunResult", "Scenario", "__version__", "simulate"]
+__all__ = ["ConfigError", "PolicyError", "RunResult", "Scenario", "__version__", "simulate"]

@@ -37,9 +37,18 @@ NODE_COLORS = {"polled": "C2", "available": "C1", "unavailable": "0.85"}
 NODE_EDGE = {"polled": 1.8, "available": 0.5, "unavailable": 0.5}
 
 
+def check_frames(max_frames: int | None) -> None:
+    """Raise ConfigError unless ``max_frames`` is None (every period) or an int ≥ 1."""
+    if max_frames is not None and (
+        isinstance(max_frames, bool) or not isinstance(max_frames, int) or max_frames < 1
+    ):
+        raise ConfigError(f"animate: --frames must be at least 1, got {max_frames!r}")
+
+
 def _frames(result: Any, max_frames: int | None) -> pd.DataFrame:
+    check_frames(max_frames)
     periods = result.periods
-    return periods.iloc[:max_frames] if max_frames else periods
+    return periods if max_frames is None else periods.iloc[:max_frames]
 
 
 def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Figure, Any]:
@@ -227,6 +236,7 @@ def animate(
         raise ConfigError(f"animate: {out.name}: the file must end in .gif or .mp4")
     if fps < 1:
         raise ConfigError(f"animate: --fps must be at least 1, got {fps}")
+    check_frames(max_frames)
     if suffix == ".mp4" and not FFMpegWriter.isAvailable():
         raise ConfigError("animate: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
     result = simulate(scenario or Scenario(), policy, seed=seed, trace=True)

@@ -24,14 +24,15 @@ from crnsim.cli_common import (
     _error_axis,
     build_scenario,
     console,
-    err_console,
     fail,
+    given,
     interrupted,
     note,
     policy_from_options,
     print_summary,
     write_run,
 )
+from crnsim.cli_guard import CrnsimGroup, set_debug
 from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
 from crnsim.policies import POLICY_NAMES, Full
@@ -44,6 +45,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=CrnsimGroup,  # one-line errors; a console that never aborts the work
 )
 
 
@@ -61,8 +63,17 @@ def _main(
             "--version", callback=version_callback, is_eager=True, help="Show the version."
         ),
     ] = False,
+    debug: Annotated[
+        bool,
+        typer.Option(
+            "--debug",
+            help="On an error in your own code (a policy), print the whole traceback, not "
+            "only its line (also CRNSIM_DEBUG=1).",
+        ),
+    ] = False,
 ) -> None:
     """crnsim: simulate a cognitive radar network whose fusion center hears C of M nodes."""
+    set_debug(debug)
 
 
 @app.command()
@@ -303,6 +314,7 @@ def sweep(
 
 @app.command()
 def compare(
+    ctx: typer.Context,
     policy: Annotated[
         list[str] | None,
         typer.Option(
@@ -356,6 +368,10 @@ def compare(
         if quick:
             console.print(quick_banner(grid.runs, grid.base.n_cpi), style="bold", highlight=False)
 
+    from crnsim.experiments.suite import QUICK
+
+    if quick and runs > QUICK["runs"] and given(ctx, "runs"):
+        note(f"--quick runs {QUICK['runs']} runs, not --runs {runs}; drop --quick for {runs}")
     try:
         res = run_compare(
             out,
@@ -411,8 +427,10 @@ def animate(
     """Animate one run: targets and their true paths, FC track ages and errors, and which
     nodes are polled in each update period (and which were available)."""
     from crnsim.animation import animate as write_animation
+    from crnsim.animation import check_frames
 
     try:
+        check_frames(frames)
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(policy, method=method)
         path = write_animation(file, sc, pol, seed=seed, fps=fps, max_frames=frames)
@@ -429,6 +447,6 @@ def main() -> None:
         signal.signal(sig, _terminate)
     try:
         app()
-    except KeyboardInterrupt:
-        err_console.print("crnsim: interrupted")
+    except KeyboardInterrupt:  # between the commands' own handlers (crnsim.cli_guard)
+        print("crnsim: interrupted", file=sys.stderr)
         sys.exit(130)

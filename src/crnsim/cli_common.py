@@ -16,10 +16,12 @@ import typer
 from rich.console import Console
 
 from crnsim import __version__
+from crnsim.cli_guard import fix_columns
 from crnsim.errors import ConfigError
 from crnsim.policies.registry import from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
 
+fix_columns()  # before the consoles read it: COLUMNS=0 or garbage is 80
 console = Console()
 err_console = Console(stderr=True)
 
@@ -33,6 +35,12 @@ def fail(message: str) -> None:
 def note(message: str) -> None:
     """One line on stderr saying what crnsim does about an option."""
     err_console.print(f"crnsim: note: {message}", highlight=False, markup=False, soft_wrap=True)
+
+
+def given(ctx: typer.Context, option: str) -> bool:
+    """Whether ``option`` (a parameter name) was given, not left at its default."""
+    source = ctx.get_parameter_source(option)
+    return source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
 
 
 def interrupted(out: Path) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from crnsim.engine.loop import FCRun
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, raise_user_error
 from crnsim.limits import check_memory, check_seed
 from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
 from crnsim.node_history import NodeHistory, simulate_nodes
@@ -246,8 +246,7 @@ def simulate_group(
     n_periods = int(stage.update_cpis.size)
     runs = []
     for sc, pol in prepared:
-        if hasattr(pol, "reset"):
-            pol.reset()
+        reset(pol)
         # Each member its own copy of the policy stream's seed: Generator.spawn advances
         # its SeedSequence, which members must not share.
         policy_rng = np.random.default_rng(copy.deepcopy(seeds["policy"]))
@@ -275,6 +274,16 @@ def simulate_group(
         )
         for run, given in zip(runs, policies, strict=True)
     ]
+
+
+def reset(policy: Any) -> None:
+    """Call ``policy.reset()`` if it has one; an error of a user's is named
+    (:class:`~crnsim.errors.UserCodeError`)."""
+    if hasattr(policy, "reset"):
+        try:
+            policy.reset()
+        except BaseException as exc:
+            raise_user_error(exc, policy, "reset")
 
 
 def _joined(tracks: NodeTracks, blocks: list[NodeBlock], n_nodes: int) -> NodeHistory:
@@ -319,8 +328,7 @@ def run_fusion_center(
     """Run the fusion center and the policy over a whole, precomputed network history."""
     check_engine(engine)
     sc = scenario
-    if hasattr(policy, "reset"):
-        policy.reset()
+    reset(policy)
     tracks = NodeTracks(
         history.node,
         history.target,

@@ -26,7 +26,7 @@ import numpy.typing as npt
 from crnsim import fusion_center as fcm
 from crnsim.engine import periods
 from crnsim.engine.jit import COMPILE_ERRORS, njit
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, PolicyError, qualified_name, raise_user_error
 from crnsim.nodes import NodeBlock, NodeTracks
 from crnsim.policies.base import Reports, View, active_hook, make_view
 from crnsim.policies.compiled import Setting, kernels_of
@@ -132,10 +132,13 @@ class FCRun:
     ) -> None:
         sc = scenario
         self.scenario, self.policy, self.rng, self.tracks = sc, policy, rng, tracks
-        self.name = type(policy).__name__
+        self.name = qualified_name(policy)  # module.Class, in messages
         given = truth if getattr(policy, "uses_ground_truth", False) else None
         #: The policy's compiled kernels, or None: it runs through the Python driver.
-        self.kernels = kernels_of(policy, Setting(sc, tracks.size, given))
+        try:
+            self.kernels = kernels_of(policy, Setting(sc, tracks.size, given))
+        except BaseException as exc:  # a user's kernels() is the user's code
+            raise_user_error(exc, policy, "kernels")
         self.state = None if self.kernels is None else self.kernels.state
         #: The nodes push (a distributed policy): K[t] varies in size; else it is C.
         self.pushes = bool(getattr(policy, "distributed", False))
@@ -159,7 +162,11 @@ class FCRun:
             try:
                 view = next(views)
                 while True:
-                    view = views.send(self.policy.select(view, self.rng))
+                    try:  # a user's error, even StopIteration, is named, never taken as the end
+                        answer = self.policy.select(view, self.rng)
+                    except BaseException as exc:
+                        raise_user_error(exc, self.policy, "select", view.t)
+                    view = views.send(answer)
             except StopIteration:
                 return
         sn = snapshots(block, self.tracks)
@@ -169,7 +176,10 @@ class FCRun:
         rep = fcm.new_reports(int(np.diff(block.snapshot_offsets).max()))
         k = self.kernels
         if k.block is not None:
-            self.state = k.block(self.state, self.rng, n_periods)
+            try:
+                self.state = k.block(self.state, self.rng, n_periods)
+            except BaseException as exc:
+                raise_user_error(exc, self.policy, "kernels().block")
         run = k.run or partial(periods.run_periods_uncached, k.select, k.observe)
         status = np.zeros(3, dtype=np.intp)
         status[periods.EXACT] = not self.pushes
@@ -185,11 +195,16 @@ class FCRun:
                     f"{self.name}'s compiled kernels do not compile with the engine's "
                     f"arguments (see crnsim.policies.compiled): {_compile_message(exc)}"
                 ) from exc
+            except BaseException as exc:  # raised in a user's compiled select or observe
+                raise_user_error(exc, self.policy, "compiled select/observe")
             if status[periods.PROBLEM]:
-                i = block.first_period + int(status[periods.PERIOD])
-                raise RuntimeError(
+                t = block.first_period + int(status[periods.PERIOD]) + 1
+                raise PolicyError(
                     f"{self.name}'s compiled select returned {_problem(status, self)} in "
-                    f"update period {i + 1}"
+                    f"update period {t}",
+                    owner=self.name,
+                    method="select",
+                    period=t,
                 )
             if p < n_periods:
                 self._grow(sn, p)
@@ -242,14 +257,16 @@ class FCRun:
                     track_variance=s_j,
                 )
                 answer = yield view
-                sel[:] = selection(answer, sc.n_selected, self.name)
+                sel[:] = selection(answer, sc.n_selected, self.name, view.t)
             if status[PROBLEM]:
                 what = (
                     f"a node outside [0, {sc.n_nodes})"
                     if status[PROBLEM] == 1
                     else "repeated nodes"
                 )
-                raise RuntimeError(f"{self.name}.select returned {what}: {sel.tolist()}")
+                t = first_period + int(status[CURRENT]) + 1
+                msg = f"{self.name}.select in update period {t} returned {what}: {sel.tolist()}"
+                raise PolicyError(msg, owner=self.name, method="select", period=t)
             if status[APPLIED] > observed:
                 observed = int(status[APPLIED])
                 self._observe(first_period + observed, rep)
@@ -269,12 +286,18 @@ class FCRun:
             n_tracks=int(rep.n[1]),
         )
         if self.observe is not None:
-            self.observe(self.last_reports)
+            try:
+                self.observe(self.last_reports)
+            except BaseException as exc:
+                raise_user_error(exc, self.policy, "observe", i + 1)
 
     def finish(self) -> Any:
         """The record, trimmed; the learned state is written back to the policy object."""
         if self.kernels is not None and self.kernels.finish is not None:
-            self.kernels.finish(self.state)
+            try:
+                self.kernels.finish(self.state)
+            except BaseException as exc:
+                raise_user_error(exc, self.policy, "kernels().finish")
         return self.rec
 
 
@@ -306,15 +329,21 @@ def _problem(status: Any, run: FCRun) -> str:
     return f"a count below 0 or above its width ({width})"
 
 
-def selection(selected: Any, capacity: int, name: str) -> IntArray:
-    """A policy's answer as a fresh (C,) intp array, or ``RuntimeError`` naming what is wrong.
+def selection(selected: Any, capacity: int, name: str, t: int | None = None) -> IntArray:
+    """A policy's answer as a fresh (C,) intp array, or :class:`PolicyError` (a
+    ``RuntimeError``) naming what is wrong and the update period ``t``.
 
     Always a copy: a policy may reuse one output array from period to period, and the
     record must keep what it answered each time.
     """
-    arr = np.asarray(selected)
+    try:
+        arr = np.asarray(selected)
+    except Exception:  # e.g. a ragged list
+        arr = np.asarray([[]])
+    wrong = f"returned {arr.size} nodes, expected capacity {capacity}"
     if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):  # signed or unsigned ints
-        raise RuntimeError(f"{name}.select must return a 1-D array of integers, got {arr!r}")
-    if arr.size != capacity:
-        raise RuntimeError(f"{name}.select returned {arr.size} nodes, expected capacity {capacity}")
-    return np.array(arr, dtype=np.intp, copy=True)
+        wrong = f"must return a 1-D array of integers, got {' '.join(repr(selected).split())}"
+    elif arr.size == capacity:
+        return np.array(arr, dtype=np.intp, copy=True)
+    place = f" in update period {t}" if t is not None else ""
+    raise PolicyError(f"{name}.select{place} {wrong[:200]}", owner=name, method="select", period=t)

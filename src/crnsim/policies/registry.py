@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, is_ours, raise_user_error
 
 #: The entry-point group third-party packages register their policies in.
 ENTRY_POINT_GROUP = "crnsim.policies"
@@ -275,12 +275,20 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
                 raise ConfigError(f"unknown option {key!r} for policy {label!r} ({hint})")
             named[key if key in accepted else by_lower[key.lower()]] = value
         options = named
+    try:  # options that do not fit the signature are the spec's fault
+        inspect.signature(factory).bind(**options)
+    except TypeError as exc:
+        raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+    except ValueError:  # no signature to check against
+        pass
     try:
         policy = factory(**options)
     except ConfigError as exc:
         raise _named(exc, label) from None
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+    except BaseException as exc:  # the constructor's own error: the user's code, named
+        if is_ours(factory) and isinstance(exc, TypeError | ValueError):
+            raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+        raise_user_error(exc, factory, "__init__" if isinstance(factory, type) else "")
     return check_is_policy(policy, label)
 
 
@@ -299,6 +307,8 @@ def check_is_policy(policy: Any, label: str) -> Any:
             validate()
         except ConfigError as exc:
             raise _named(exc, label) from None
+        except BaseException as exc:
+            raise_user_error(exc, policy, "validate")
     return policy
 
 
@@ -318,7 +328,7 @@ def _import(module: str, attr: str, text: str) -> Any:
                 f"({', '.join(available())}) nor an importable module"
             ) from None
         raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
-    except Exception as exc:
+    except (Exception, SystemExit) as exc:  # a module that raises or exits as it is imported
         raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
     for part in attr.split("."):
         try:
