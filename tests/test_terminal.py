@@ -135,8 +135,15 @@ def test_a_program_importing_crnsim_keeps_its_ctrl_c() -> None:
     assert res.stdout.strip() == "True"
 
 
-def test_compare_quick_with_runs_says_which_wins(monkeypatch: pytest.MonkeyPatch) -> None:
-    import crnsim.experiments.compare as compare
+@pytest.mark.parametrize(
+    ("command", "module", "most", "default"),
+    [
+        ("compare", "crnsim.experiments.compare", 5, 50),
+        ("reproduce", "crnsim.paper.reproduce", 4, 100),
+    ],
+)
+def test_quick_with_runs_says_which_wins(monkeypatch, command, module, most, default) -> None:
+    import importlib
 
     asked: list[int] = []
 
@@ -144,18 +151,18 @@ def test_compare_quick_with_runs_says_which_wins(monkeypatch: pytest.MonkeyPatch
         asked.append(runs)
         raise ConfigError("stopped by the test")
 
-    monkeypatch.setattr(compare, "run_compare", stop)
-    note = "crnsim: note: --quick runs 5 runs, not --runs 100; drop --quick for 100"
+    monkeypatch.setattr(importlib.import_module(module), f"run_{command}", stop)
+    note = f"crnsim: note: --quick runs {most} runs, not --runs 100; drop --quick for 100"
     for args, noted in [
         (["--quick", "--runs", "100"], True),
         (["--quick", "--runs", "3"], False),  # fewer: honoured
         (["--quick"], False),
         (["--runs", "100"], False),
     ]:
-        res = CliRunner().invoke(app, ["compare", *args])
+        res = CliRunner().invoke(app, [command, *args])
         assert res.exit_code == 2 and "stopped by the test" in res.output
         assert (note in res.output) is noted, (args, res.output)
-    assert asked == [100, 3, 50, 100]
+    assert asked == [100, 3, default, 100]
 
 
 @pytest.mark.parametrize("frames", ["0", "-1"])

@@ -89,6 +89,14 @@ def test_a_bad_selection_names_the_period(faulty) -> None:
         crnsim.simulate(SC, faulty.TooFew())
 
 
+def test_errors_of_a_users_compiled_kernels_are_named(faulty) -> None:
+    with pytest.raises(PolicyError, match=r"^faulty\.KernelsRaise\.kernels raised KeyError"):
+        crnsim.simulate(SC, faulty.KernelsRaise())
+    with pytest.raises(PolicyError) as info:
+        crnsim.simulate(SC, faulty.BlockRaises())
+    assert str(info.value) == "faulty.BlockRaises.kernels().block raised ValueError: no draws"
+
+
 def test_crnsims_own_errors_and_a_real_interrupt_are_not_blamed_on_the_user() -> None:
     for exc in (IndexError("a bug of crnsim"), ConfigError("bad input")):
         with pytest.raises(type(exc)) as info:

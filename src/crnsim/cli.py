@@ -25,9 +25,9 @@ from crnsim.cli_common import (
     build_scenario,
     console,
     fail,
-    given,
     interrupted,
     note,
+    note_quick_runs,
     policy_from_options,
     print_summary,
     write_run,
@@ -194,6 +194,7 @@ def run(
 
 @app.command()
 def reproduce(
+    ctx: typer.Context,
     runs: Annotated[int, typer.Option(help="Runs per curve.")] = 100,
     workers: Workers = None,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/paper"),
@@ -201,7 +202,11 @@ def reproduce(
         bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
     ] = False,
     quick: Annotated[
-        bool, typer.Option("--quick", help="4 short runs per curve: checks the pipeline only.")
+        bool,
+        typer.Option(
+            "--quick",
+            help="At most 4 short runs per curve (fewer with --runs): checks the pipeline only.",
+        ),
     ] = False,
     seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
     backend: Backend = None,
@@ -216,8 +221,9 @@ def reproduce(
     ] = "log",
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold."""
-    from crnsim.paper.reproduce import run_reproduce
+    from crnsim.paper.reproduce import QUICK, run_reproduce
 
+    note_quick_runs(ctx, quick, runs, QUICK["runs"])
     try:
         res = run_reproduce(
             out,
@@ -353,7 +359,9 @@ def compare(
     quick: Annotated[
         bool,
         typer.Option(
-            "--quick", help="A first look: every scenario and policy, 5 runs of 500 CPIs."
+            "--quick",
+            help="A first look: every scenario and policy, at most 5 runs (fewer with "
+            "--runs) of 500 CPIs.",
         ),
     ] = False,
     seed: Annotated[int, typer.Option(help="Root seed of the SeedSequence tree.")] = 0,
@@ -370,8 +378,7 @@ def compare(
 
     from crnsim.experiments.suite import QUICK
 
-    if quick and runs > QUICK["runs"] and given(ctx, "runs"):
-        note(f"--quick runs {QUICK['runs']} runs, not --runs {runs}; drop --quick for {runs}")
+    note_quick_runs(ctx, quick, runs, QUICK["runs"])
     try:
         res = run_compare(
             out,

@@ -43,6 +43,12 @@ def given(ctx: typer.Context, option: str) -> bool:
     return source is not None and source.name not in ("DEFAULT", "DEFAULT_MAP")
 
 
+def note_quick_runs(ctx: typer.Context, quick: bool, runs: int, most: int) -> None:
+    """``--quick`` runs at most ``most`` runs: say so when ``--runs`` asked for more."""
+    if quick and runs > most and given(ctx, "runs"):
+        note(f"--quick runs {most} runs, not --runs {runs}; drop --quick for {runs}")
+
+
 def interrupted(out: Path) -> None:
     """Ctrl-C during a sweep: say what is kept and how to go on, exit 130."""
     err_console.print(

@@ -9,6 +9,8 @@ import sys
 
 import numpy as np
 
+from crnsim.policies import KernelPolicy
+
 
 class Fine:
     """The first C nodes, always."""
@@ -76,3 +78,22 @@ class ValidateExits(Fine):
 class TooFew(Fine):
     def select(self, view, rng):
         return np.arange(view.capacity - 1) if view.t == 4 else super().select(view, rng)
+
+
+class KernelsRaise(KernelPolicy):
+    """A compiled policy whose kernels(setting) fails."""
+
+    def kernels(self, setting):
+        raise KeyError("no such setting")
+
+
+class BlockRaises(KernelPolicy):
+    """Compiled kernels whose per-block Python step fails."""
+
+    def kernels(self, setting):
+        from tests.policies.user_policies import CompiledCycle
+
+        def block(state, rng, n_periods):
+            raise ValueError("no draws")
+
+        return CompiledCycle().kernels(setting)._replace(block=block)
