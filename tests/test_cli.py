@@ -23,6 +23,7 @@ def test_run_prints_a_summary_and_writes_tables(tmp_path):
     for name in (
         "periods",
         "errors",
+        "tracks",
         "peaks",
         "nodes",
         "truth",
@@ -45,6 +46,9 @@ def test_run_prints_a_summary_and_writes_tables(tmp_path):
         "selected",
     } <= set(periods.columns)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left
+    # the load beside C: here C = 5 in every period
+    assert "C = 5 (load 5.00 ± 0.00 reports per period)" in " ".join(res.output.split())
+    assert meta["summary"]["mean_load"] == 5.0
 
 
 def test_full_feedback_is_said():

@@ -323,3 +323,59 @@ def test_cli_malformed_scenario_file(tmp_path: Path) -> None:
     res = CliRunner().invoke(app, ["compare", "--scenario-file", str(bad), "--out", str(out)])
     assert res.exit_code == 2 and "bad.toml" in res.output and "n_nodes" in res.output
     assert not out.exists()
+
+
+def test_a_policy_over_its_budget_is_marked_and_never_ranked() -> None:
+    runs = small_runs()
+    runs["budget"] = 2
+    load = {"aoi": 2.0, "b": 2.0 * 1.021, "full": 15.0}  # b: 2.1% over C
+    runs["mean_load"] = runs["policy"].map(load) + 0.01 * runs["run"] - 0.02
+    runs["load_sd"] = 0.5
+    board = leaderboard(runs)
+    per = board.drop_duplicates(["scenario", "policy"]).set_index(["scenario", "policy"])
+    assert per.loc[("s1", "b"), "load"] == pytest.approx(2.0 * 1.021)
+    assert per.loc[("s1", "b"), "load_sd"] == 0.5 and per.loc[("s1", "b"), "budget"] == 2
+    assert per["over_budget"].groupby("policy").all().to_dict() == {
+        "aoi": False,
+        "b": True,
+        "full": True,
+    }
+    assert set(board[board.policy == "b"].note) == {"over budget"}
+    assert set(board[board.policy == "full"].note) == {"polls all M nodes"}
+    # b has the best mean of every lower-is-better metric in some scenario; never ranked
+    assert board[board.policy == "b"]["rank_feasible"].isna().all()
+    assert not board[board.policy == "b"]["best"].any()
+    assert board[board.best].policy.unique().tolist() == ["aoi"]
+    # 2% over is still within budget
+    runs["mean_load"] = runs["policy"].map({"aoi": 2.0, "b": 2.04, "full": 15.0})
+    board = leaderboard(runs)
+    assert not board[board.policy == "b"]["over_budget"].any()
+    assert board[board.policy == "b"]["rank_feasible"].notna().all()
+
+
+def test_the_leaderboard_files_show_load_and_set_over_budget_policies_apart(
+    tmp_path: Path,
+) -> None:
+    from crnsim.experiments.leaderboard import console_summary, markdown
+
+    runs = small_runs()
+    runs["budget"] = 2
+    runs["mean_load"] = runs["policy"].map({"aoi": 2.0, "b": 6.5, "full": 15.0})
+    runs["load_sd"] = runs["policy"].map({"aoi": 0.0, "b": 5.18, "full": 0.0})
+    runs["mean_gospa"] = runs["policy"].map({"aoi": 90.0, "b": 70.0, "full": 28.0})
+    board = leaderboard(runs)
+    grid = suite_grid(select_scenarios(["paper"]), ["aoi"], runs=5)
+    md = markdown(board, scenarios=[], grid=grid, provenance={}, figures=[], quick=False)
+    table = md.split("## s1")[1].split("## ")[0]
+    lines = [line for line in table.splitlines() if line.startswith("| ")]
+    assert lines[0].endswith("| load (mean ± sd) |")
+    assert lines[-1].startswith("| b [over budget]")  # listed last
+    assert lines[-1].endswith("| 6.50 ± 5.18 (over C = 2) |")
+    assert "**" not in lines[-1]
+    assert lines[1].startswith("| aoi (reference)") and lines[1].endswith("| 2.00 ± 0.00 |")
+    from rich.console import Console
+
+    console = Console(width=80, record=True)
+    console.print(console_summary(board, 5))
+    text = console.export_text()
+    assert "aoi 90.0" in text and "b 70.0" not in text

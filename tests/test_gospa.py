@@ -106,3 +106,39 @@ def test_cutoff_and_order_are_options():
     assert not np.allclose(a, b["gospa"])
     with pytest.raises(crnsim.ConfigError, match="gospa_order"):
         sc.replace(gospa_order=0.5)
+
+
+@pytest.mark.parametrize("policy", ["random", "aoi"])
+def test_gospa_recomputed_from_the_written_tables_with_scipy(tmp_path, policy):
+    """From tracks.parquet (every FC track, false ones too) and truth.parquet alone, scipy's
+    assignment gives periods.gospa to 1e-9 in every period (errors.parquet alone does not:
+    it leaves out the FC tracks of dead targets)."""
+    import pandas as pd
+    from scipy.optimize import linear_sum_assignment
+    from typer.testing import CliRunner
+
+    from crnsim.cli import app
+
+    out = tmp_path / "run"
+    args = ["run", "--policy", policy, "--capacity", "2", "--n-cpi", "600", "--seed", "4"]
+    result = CliRunner().invoke(app, [*args, "--trace", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    periods = pd.read_parquet(out / "periods.parquet")
+    tracks = pd.read_parquet(out / "tracks.parquet")
+    truth = pd.read_parquet(out / "truth.parquet")
+    errors = pd.read_parquet(out / "errors.parquet")
+    assert tracks["false"].any()  # the case that matters is present
+    live = tracks[~tracks["false"]].reset_index(drop=True)
+    pd.testing.assert_frame_equal(
+        live[["t", "track_id", "error", "age", "x", "y"]], errors.reset_index(drop=True)
+    )
+    c, p = 50.0, 2.0
+    by_t = dict(list(tracks.groupby("t")))
+    by_cpi = dict(list(truth.groupby("cpi")))
+    for row in periods.itertuples():
+        y = by_t[row.t][["x", "y"]].to_numpy() if row.t in by_t else np.zeros((0, 2))
+        x = by_cpi[row.cpi][["x", "y"]].to_numpy() if row.cpi in by_cpi else np.zeros((0, 2))
+        cost = np.minimum(np.linalg.norm(x[:, None, :] - y[None, :, :], axis=2), c) ** p
+        i, j = linear_sum_assignment(cost) if cost.size else ([], [])
+        total = cost[i, j].sum() + c**p / 2 * abs(len(x) - len(y))
+        assert row.gospa == pytest.approx(total ** (1 / p), rel=1e-9, abs=1e-9), row.t

@@ -100,7 +100,7 @@ def run(
     ] = None,
     out: Annotated[
         Path | None,
-        typer.Option(help="Directory for periods/errors/peaks.parquet and scenario.json."),
+        typer.Option(help="Directory for periods/errors/tracks/peaks.parquet and scenario.json."),
     ] = None,
     trace: Annotated[
         bool, typer.Option("--trace", help="Also write per-CPI truth, measurements, tracks, flags.")
@@ -170,10 +170,12 @@ def run(
                 write_run(folder, result, name=name, seed=seed)
         except ConfigError as exc:
             fail(str(exc))
+    summary = result.summary()
     print_summary(
-        f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity}, "
+        f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity} "
+        f"(load {summary['mean_load']:.2f} ± {summary['load_sd']:.2f} reports per period), "
         f"{result.scenario.n_cpi} CPIs, {len(result.periods)} update periods, seed {seed}",
-        [{"policy": name, **result.summary()}],
+        [{"policy": name, **summary}],
         ["policy"],
         "C ≥ M: full feedback." if result.scenario.full_feedback else None,
     )

@@ -110,6 +110,7 @@ def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
     with folder.staged() as stage:
         write_parquet(result.periods, stage / "periods.parquet")
         write_parquet(result.errors, stage / "errors.parquet")
+        write_parquet(result.tracks, stage / "tracks.parquet")
         write_parquet(result.peaks, stage / "peaks.parquet")
         write_parquet(result.nodes, stage / "nodes.parquet")
         write_json(

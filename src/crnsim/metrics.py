@@ -139,9 +139,13 @@ def track_errors(
 
 def build_tables(
     raw: RawRecord, truth: TargetHistory, scenario: Scenario | None = None
-) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """The periods, errors, peaks and per-node tables of a run, vectorized (GOSPA with the
-    scenario's cut-off and order; the defaults without one)."""
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """The periods, errors, peaks, per-node and tracks tables of a run, vectorized (GOSPA
+    with the scenario's cut-off and order; the defaults without one).
+
+    ``errors`` holds the FC tracks whose target is live; ``tracks`` every FC track of every
+    period, those of dead targets too (``false``: GOSPA's false tracks, error NaN), so that
+    GOSPA can be recomputed from ``tracks`` and the truth."""
     u, m = raw.available.shape
     t = np.arange(1, u + 1)
     ids, period, age = raw.track_id, raw.track_period, raw.track_age
@@ -149,6 +153,7 @@ def build_tables(
     live, err, sums = track_errors(
         raw.cpi, TrackRows(period, ids, raw.track_pos, age), truth_arrays, SUMMARY_THRESHOLD
     )  # sums per period: tracks, live ones, Σ age, Σ error, live ones under 5 m
+    all_err = err
     lid, lperiod, err = ids[live], period[live], err[live]
     n_tracks, n_live = sums[:, 0].astype(np.int64), sums[:, 1].astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -196,6 +201,11 @@ def build_tables(
         {"t": t[lperiod], "track_id": lid.astype(np.int64), "error": err, "age": age[live],
          "x": pos[:, 0], "y": pos[:, 1]}
     )  # fmt: skip
+    tracks = pd.DataFrame(
+        {"t": t[period], "track_id": ids.astype(np.int64), "false": ~live,
+         "error": np.where(live, all_err, np.nan), "age": age,
+         "x": raw.track_pos[:, 0], "y": raw.track_pos[:, 1]}
+    )  # fmt: skip
     peaks = pd.DataFrame(
         {"t": t[raw.peak_period], "track_id": raw.peak_id.astype(np.int64),
          "peak_age": raw.peak_age}
@@ -214,7 +224,7 @@ def build_tables(
             "push_rate": times_selected / n_periods,
         }
     )
-    return periods, errors, peaks, nodes
+    return periods, errors, peaks, nodes, tracks
 
 
 def error_ecdf(errors: pd.DataFrame, thresholds: npt.ArrayLike) -> FloatArray:

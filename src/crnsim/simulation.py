@@ -70,6 +70,11 @@ class RunResult:
         ``frac_available``.
     trace : dict of DataFrame or None
         With ``trace=True``: per-CPI ``truth``, ``measurements``, ``node_tracks``, ``flags``.
+    tracks : DataFrame
+        One row per (update period, FC track), every active track: ``t``, ``track_id``,
+        ``false`` (its target is dead: a false track to GOSPA), ``error`` (m; NaN when
+        false), ``age``, ``x``, ``y`` (m). GOSPA per period is a function of these rows and
+        the truth (``trace["truth"]``) alone.
     """
 
     scenario: Scenario
@@ -80,6 +85,7 @@ class RunResult:
     peaks: pd.DataFrame
     nodes: pd.DataFrame
     trace: dict[str, pd.DataFrame] | None = None
+    tracks: pd.DataFrame = field(default_factory=pd.DataFrame)
     _summary: dict[str, float] = field(default_factory=dict, repr=False)
 
     def summary(self) -> dict[str, float]:
@@ -360,7 +366,7 @@ def _result(
 ) -> RunResult:
     """The RunResult of a run, from what its fusion center recorded."""
     m = sc.n_nodes
-    periods, errors, peaks, node_table = build_tables(raw, truth, sc)
+    periods, errors, peaks, node_table, track_table = build_tables(raw, truth, sc)
     tables = None
     if history is not None:
         assert history.trace is not None
@@ -394,6 +400,7 @@ def _result(
         peaks=peaks,
         nodes=node_table,
         trace=tables,
+        tracks=track_table,
     )
 
 

@@ -21,7 +21,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from crnsim.experiments.grid import Grid
-from crnsim.experiments.ranking import COMPARE_METRICS, REFERENCE
+from crnsim.experiments.ranking import COMPARE_METRICS, OVER_BUDGET_NOTE, REFERENCE
 from crnsim.experiments.suite import SuiteScenario
 from crnsim.io import write_atomic, write_parquet
 from crnsim.linestyles import BY_AXIS
@@ -71,16 +71,23 @@ MARKS = (
     "half-width of its paired 95% interval. **Bold**: the best value in its column among the "
     "feasible policies (a bracketed note marks a bound that is not one: it uses ground "
     "truth or polls every node); lower is better (↓) except for tracks under 5 m (↑). "
-    "†: a Δ whose interval excludes 0."
+    "†: a Δ whose interval excludes 0. Load: the reports the FC took per update period, "
+    "the mean over runs of each run's mean ± the mean of each run's standard deviation; a "
+    "policy whose mean load exceeds the budget C by more than 2% is marked over budget, "
+    "listed last and never ranked or bold."
 )
 
 
 def policy_order(board: pd.DataFrame) -> list[str]:
-    """Policies in the leaderboard's order (first appearance; the reference first)."""
+    """Policies in the leaderboard's order (first appearance; the reference first; in a
+    scenario's table, the policies over budget last)."""
     order = list(dict.fromkeys(board["policy"]))
     if REFERENCE in order:
         order.remove(REFERENCE)
         order.insert(0, REFERENCE)
+    if board["scenario"].nunique() == 1 and "note" in board.columns:
+        apart = set(board.loc[board["note"] == OVER_BUDGET_NOTE, "policy"])
+        order = [p for p in order if p not in apart] + [p for p in order if p in apart]
     return order
 
 
@@ -108,6 +115,20 @@ def _half(metric: str, low: float, high: float) -> str:
         return ""
     half = (high - low) / 2
     return f" ± {100 * half:.1f}" if metric == "frac_under_5m" else f" ± {half:.2f}"
+
+
+def load_text(row: Mapping[Any, Any]) -> str:
+    """A policy's load cell: ``mean ± sd`` (and the budget C it exceeds, if it does)."""
+    load, sd, budget = (float(row.get(k, math.nan)) for k in ("load", "load_sd", "budget"))
+    if math.isnan(load):
+        return "–"
+    text = f"{load:.2f}" + ("" if math.isnan(sd) else f" ± {sd:.2f}")
+    if bool(row.get("over_budget", False)) and not math.isnan(budget):
+        text += f" (over C = {budget:g})"
+    return text
+
+
+LOAD_HEADER = "load (mean ± sd)"
 
 
 def metric_header(metric: str) -> str:
@@ -154,7 +175,6 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
     scenarios = list(dict.fromkeys(rows["scenario"]))
     order = policy_order(board)
     colors = policy_colors(order)
-    notes = dict(zip(board["policy"], board["note"], strict=True))
     ncols = min(4, len(scenarios))
     nrows = math.ceil(len(scenarios) / ncols)
     height = 0.8 + nrows * (0.9 + 0.24 * len(order))
@@ -167,13 +187,14 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
             ax.set_axis_off()
             continue
         g = rows[rows["scenario"] == scenarios[k]].set_index("policy")
+        notes = {str(p): str(n) for p, n in g["note"].items()}
         for y, policy in enumerate(order):
             if policy not in g.index:
                 continue
             r = g.loc[policy]
             mean, lo, hi = (scale * float(r[c]) for c in ("mean", "ci_low", "ci_high"))
             err = None if math.isnan(lo) else [[mean - lo], [hi - mean]]
-            bound = bool(notes.get(policy, ""))  # a bound, not a feasible policy: open marker
+            bound = bool(notes.get(policy, ""))  # a bound or over budget: open marker
             bar = ax.errorbar(
                 [mean],
                 [y],
@@ -198,7 +219,7 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
     direction = "higher" if better == "higher" else "lower"
     title = (
         f"{name}: mean and 95% interval over {runs} runs per point; {direction} is better; "
-        f"dashed: {REFERENCE}; open: a bound, not a feasible policy"
+        f"dashed: {REFERENCE}; open: a bound or over budget, not ranked"
     )
     if quick:
         title = "QUICK MODE (few, short runs): " + title
@@ -228,7 +249,7 @@ def console_summary(board: pd.DataFrame, runs: int, metric: str = "mean_gospa") 
     name = COMPARE_METRICS.get(metric, (metric, ""))[0]
     table = Table(
         title=f"crnsim compare: best by {name}, {runs} runs each",
-        caption="feasible policies; full tables in leaderboard.md and .html",
+        caption="feasible policies within budget; full tables in leaderboard.md and .html",
     )
     table.add_column("scenario", overflow="fold")
     table.add_column("1st", overflow="fold")
@@ -329,8 +350,10 @@ def markdown(
                 if diff is not None:
                     value += f"<br>{diff}{' †' if sig else ''}"
                 cells.append(value)
+            cells.append(load_text(pg.iloc[0].to_dict()))
             rows.append(cells)
-        lines += [*_md_table(["policy", *(metric_header(m) for m in metrics)], rows), ""]
+        header = ["policy", *(metric_header(m) for m in metrics), LOAD_HEADER]
+        lines += [*_md_table(header, rows), ""]
     lines += ["## Figures", ""]
     for stem in figures:
         name = COMPARE_METRICS.get(stem, (stem, ""))[0]
@@ -384,7 +407,7 @@ def html_page(
         parts.append(f"<h2>{_h(scenario + what)}</h2>")
         parts.append("<table><thead><tr><th>policy</th>")
         parts += [f"<th>{_h(metric_header(m))}</th>" for m in metrics]
-        parts.append("</tr></thead><tbody>")
+        parts.append(f"<th>{_h(LOAD_HEADER)}</th></tr></thead><tbody>")
         for policy in policy_order(g):
             pg = g[g["policy"] == policy].set_index("metric")
             note = str(pg["note"].iloc[0])
@@ -399,7 +422,7 @@ def html_page(
                     mark = " †" if sig else ""
                     inner += f'<span class="diff{" sig" if sig else ""}">{_h(diff + mark)}</span>'
                 parts.append(f'<td class="{cls}">{inner}</td>')
-            parts.append("</tr>")
+            parts.append(f'<td class="num">{_h(load_text(pg.iloc[0].to_dict()))}</td></tr>')
         parts.append("</tbody></table>")
     parts.append("<h2>Figures</h2>")
     for stem, png in images.items():

@@ -35,6 +35,12 @@ REFERENCE = "aoi"
 #: What makes a policy a bound rather than a feasible policy (see :func:`policy_notes`).
 GROUND_TRUTH_NOTE = "uses ground truth"
 FULL_NOTE = "polls all M nodes"
+OVER_BUDGET_NOTE = "over budget"
+
+#: A policy whose mean load (reports the FC took per period, averaged over runs) exceeds
+#: the scenario's budget C by more than this fraction is over budget: marked, never ranked
+#: among the feasible policies.
+BUDGET_TOLERANCE = 0.02
 
 
 def policy_notes(policies: Sequence[PolicyLike]) -> dict[str, str]:
@@ -70,7 +76,16 @@ LEADERBOARD_COLUMNS = (
     "rank_feasible",
     "best",
     "note",
+    "load",
+    "load_sd",
+    "budget",
+    "over_budget",
 )
+
+
+def over_budget(load: float, budget: float) -> bool:
+    """Whether a mean load exceeds the budget C by more than BUDGET_TOLERANCE."""
+    return bool(load > budget * (1.0 + BUDGET_TOLERANCE))
 
 
 def mean_interval(values: npt.ArrayLike) -> tuple[int, float, float, float]:
@@ -111,6 +126,13 @@ def leaderboard(
     :func:`policy_notes` of the table's policies: ``oracle`` uses ground truth, ``full``
     polls every node); ``rank_feasible`` ranks the
     policies without a note only (NA for the bounds), and ``best`` marks its rank 1.
+
+    ``load`` is the mean over runs of each run's mean load (``mean_load``: the reports the
+    FC took per period), ``load_sd`` the mean of each run's standard deviation over periods
+    (``load_sd``), ``budget`` the scenario's C (column ``budget`` of ``runs``; NaN if it
+    has none). ``over_budget``: ``load`` exceeds the budget by more than
+    BUDGET_TOLERANCE; such a policy gets the note ``over budget`` (unless it has one), so it
+    is neither ranked among the feasible policies nor ``best``.
     """
     missing = {"scenario", "policy", "run", *metrics} - set(runs.columns)
     if missing:
@@ -129,6 +151,10 @@ def leaderboard(
             own = pg.set_index("run")
             if not own.index.is_unique:
                 raise ConfigError(f"scenario {scenario!r}, policy {policy!r}: a run twice")
+            load = _mean(own, "mean_load")
+            budget = _mean(own, "budget")
+            over = over_budget(load, budget)
+            note = notes.get(str(policy), "") or (OVER_BUDGET_NOTE if over else "")
             for metric in metrics:
                 n, mean, lo, hi = mean_interval(own[metric].to_numpy())
                 paired = own[metric].sub(ref[metric]).dropna()  # aligned on run index
@@ -147,7 +173,11 @@ def leaderboard(
                         "diff_low": dlo,
                         "diff_high": dhi,
                         "diff_excludes_0": bool(dlo > 0 or dhi < 0),  # NaN bounds: False
-                        "note": notes.get(str(policy), ""),
+                        "note": note,
+                        "load": load,
+                        "load_sd": _mean(own, "load_sd"),
+                        "budget": budget,
+                        "over_budget": over,
                     }
                 )
     table = pd.DataFrame(rows)
@@ -167,3 +197,12 @@ def leaderboard(
     table["rank_feasible"] = table["rank_feasible"].astype("Int64")
     table["best"] = (table["rank_feasible"] == 1).fillna(False).astype(bool)
     return table[list(LEADERBOARD_COLUMNS)]
+
+
+def _mean(table: pd.DataFrame, column: str) -> float:
+    """The mean of a column's non-NaN values (NaN without the column or values)."""
+    if column not in table.columns:
+        return math.nan
+    values = table[column].to_numpy(dtype=np.float64)
+    values = values[~np.isnan(values)]
+    return float(values.mean()) if values.size else math.nan

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from crnsim.errors import ConfigError
@@ -196,8 +197,12 @@ def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> li
 
 
 def runs_table(table: pd.DataFrame, grid: Grid, scenarios: Sequence[SuiteScenario]) -> pd.DataFrame:
-    """``runs.parquet``: one row per run, as ``crnsim sweep`` writes, led by ``scenario``."""
+    """``runs.parquet``: one row per run, as ``crnsim sweep`` writes, led by ``scenario``;
+    ``budget`` is the scenario's C (the mean load every policy of it is held to)."""
     fields = sorted({k for p in grid.points for k in p})
     out = table[[*fields, "policy", "run", "seed", *METRICS]].copy()
-    out.insert(0, "scenario", scenario_column(table, grid, [s.name for s in scenarios]))
+    names = [s.name for s in scenarios]
+    out.insert(0, "scenario", scenario_column(table, grid, names))
+    budgets = {name: grid.scenario(i).capacity for i, name in enumerate(names)}
+    out["budget"] = out["scenario"].map(budgets).astype(np.int64)
     return out
