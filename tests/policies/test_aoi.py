@@ -379,14 +379,15 @@ def test_hungarian_assignment_is_optimal_like_scipys(w: np.ndarray) -> None:
 def test_the_aoi_family_indices_by_hand() -> None:
     from crnsim.policies.aoi import aoi_weights
 
-    # 3 nodes, 1 track of age 2 (h = 3); node 0 sees it with σ = 4, the others are unknown.
+    # 3 nodes, 1 track of age Δ_j[t − 1] = 3: h = 3, the age at decision time (Kadota et
+    # al.'s h_i(k), not one period later); node 0 sees it with σ = 4, the others are unknown.
     view = make_view(t=1, cpi=0, capacity=1, available=np.array([True, True, False]),
-                     track_ids=np.array([0]), ages=np.array([2.0]),
+                     track_ids=np.array([0]), ages=np.array([3.0]),
                      visibility=np.array([[VISIBLE], [UNKNOWN], [NOT_VISIBLE]], dtype=np.int8),
                      variances=np.array([[4.0], [np.nan], [np.nan]]),
                      scenario=Scenario(n_nodes=3, capacity=1))  # fmt: skip
     p = 1 / 3  # one random node of three includes node 0
-    want = {"age": 2.0, "age-squared": 9.0, "max-weight": p * 3 * 5,
+    want = {"age": 3.0, "age-squared": 9.0, "max-weight": p * 3 * 5,
             "whittle": p / 2 * 3 * (3 + 2 / p - 1)}  # fmt: skip
     for index, value in want.items():
         w, nw = aoi_weights(view, index=index, quality=0.5)

@@ -116,14 +116,16 @@ def weights_into(
 
     F_kj = I_j / σ_kj^b if VISIBLE, γ if NOT_VISIBLE, β if UNKNOWN, with b = ``quality``
     and the index I_j of ``index``: Δ_j (+ ``age_offset``), h_j², p_j h_j (h_j + 2) or
-    (p_j / 2) h_j (h_j + 2/p_j − 1), where h_j = Δ_j[t − 1] + 1 and p_j is the chance that
-    ``capacity`` random nodes include one known to see track j.
+    (p_j / 2) h_j (h_j + 2/p_j − 1), where h_j = Δ_j[t − 1] is the age at decision time
+    (Kadota et al.'s h_i(k): 1 if the track was refreshed in the previous period) and p_j
+    is the chance that ``capacity`` nodes polled uniformly at random include one known to
+    see track j.
     """
     m, n_tracks = w.shape
     for k in range(m):
         nw[k] = 1.0 if available[k] else alpha
     for j in range(n_tracks):
-        h = ages[j] + 1.0
+        h = ages[j]
         if index == Index.AGE:
             value = ages[j] + age_offset
         elif index == Index.AGE_SQUARED:
