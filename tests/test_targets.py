@@ -9,9 +9,11 @@ def history(seed=0, **kw):
     return simulate_targets(Scenario(**kw), np.random.default_rng(seed))
 
 
-def test_rows_follow_the_motion_law():
-    h = history(1, n_cpi=500)
-    sc = Scenario(n_cpi=500)
+@pytest.mark.parametrize("dt", [1.0, 2.0, 0.5])
+def test_rows_follow_the_motion_law(dt):
+    """Speeds are in m/s, a CPI lasts dt s: a target moves speed · dt per CPI."""
+    h = history(1, n_cpi=500, dt=dt)
+    sc = Scenario(n_cpi=500, dt=dt)
     tt = h.truth_table().sort_values(["target_id", "cpi"])
     for _, g in tt.groupby("target_id"):
         pos, vel = g[["x", "y"]].to_numpy(), g[["vx", "vy"]].to_numpy()
@@ -20,6 +22,8 @@ def test_rows_follow_the_motion_law():
         np.testing.assert_allclose(np.diff(pos, axis=0), vel[:-1] * sc.dt, atol=1e-9)
         speed = np.hypot(vel[:, 0], vel[:, 1])
         assert np.all((speed >= 1.0 - 1e-12) & (speed <= 5.0 + 1e-12))
+        step = np.hypot(*np.diff(pos, axis=0).T)  # metres per CPI
+        np.testing.assert_allclose(step, speed[:-1] * dt, rtol=1e-9)
 
 
 def test_births_are_in_the_region_and_ids_are_never_reused():

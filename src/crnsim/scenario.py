@@ -62,9 +62,9 @@ class Scenario(BaseModel):
         le=1e9,
         description="L, side of the square region [0, L]^2 where births appear (m).",
     )
-    speed_min: float = Field(1.0, ge=0.0, le=1e6, description="v_min, lowest target speed (m/CPI).")
+    speed_min: float = Field(1.0, ge=0.0, le=1e6, description="v_min, lowest target speed (m/s).")
     speed_max: float = Field(
-        5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/CPI)."
+        5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/s)."
     )
     initial_scene: Literal["steady", "empty"] = Field(
         "steady",
@@ -89,7 +89,7 @@ class Scenario(BaseModel):
         description="b, scale of the inverse-gamma measurement variance σ_kj (m²).",
     )
     process_noise: float = Field(
-        0.05, ge=0.0, le=1e6, description="q, constant-velocity process-noise intensity (m²/CPI⁴)."
+        0.05, ge=0.0, le=1e6, description="q, constant-velocity process-noise intensity (m²/s⁴)."
     )
     flag_threshold: float = Field(
         5.0, ge=0.0, le=1e12, description="d_I, innovation that makes a CPI interesting (m)."
@@ -159,7 +159,7 @@ class Scenario(BaseModel):
 
     # --- time -----------------------------------------------------------------------------
     n_cpi: int = Field(2000, ge=1, le=10_000_000, description="Number of CPIs n simulated.")
-    dt: float = Field(1.0, ge=1e-6, le=1e6, description="CPI duration (time unit of speeds).")
+    dt: float = Field(1.0, ge=1e-6, le=1e6, description="CPI duration (s): a target moves speed·dt per CPI.")
 
     @model_validator(mode="before")
     @classmethod

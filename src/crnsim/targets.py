@@ -56,7 +56,7 @@ class TargetHistory:
     rows_start : (N,) int
         First row of each target in the row arrays.
     position, velocity : (R, 2) float
-        Position (m) and velocity (m/CPI) after the scene step of each live CPI.
+        Position (m) and velocity (m/s) after the scene step of each live CPI.
     """
 
     n_cpi: int

@@ -28,7 +28,7 @@ def traced_run(scenario: Scenario, seed: int) -> dict[str, pd.DataFrame]:
 
 def turns(truth: pd.DataFrame) -> pd.DataFrame:
     """Every turn of every target: ``target_id``, ``cpi`` (first CPI with the new velocity),
-    ``dv`` (|Δv|, m/CPI)."""
+    ``dv`` (|Δv|, m/s)."""
     truth = truth.sort_values(["target_id", "cpi"], kind="stable")
     same = truth["target_id"].to_numpy()[1:] == truth["target_id"].to_numpy()[:-1]
     dvel = np.diff(truth[["vx", "vy"]].to_numpy(), axis=0)
@@ -49,7 +49,7 @@ def turn_flags(trace: dict[str, pd.DataFrame], scenario: Scenario) -> pd.DataFra
     before. It is counted for every node that measures the target in CPI c + 1, and it
     is *flagged* when that node's track of the target has an innovation ≥ d_I in one of
     CPIs c + 1 … c + FLAG_WINDOW_CPI. Returns one row per (turn, node): ``target_id``,
-    ``node``, ``cpi``, ``dv`` (|Δv|, m/CPI), ``big`` (|Δv|·dt ≥ d_I: a turn the threshold
+    ``node``, ``cpi``, ``dv`` (|Δv|, m/s), ``big`` (|Δv|·dt ≥ d_I: a turn the threshold
     can see in one CPI) and ``flagged``.
     """
     truth = trace["truth"]
