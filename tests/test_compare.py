@@ -379,3 +379,22 @@ def test_the_leaderboard_files_show_load_and_set_over_budget_policies_apart(
     console.print(console_summary(board, 5))
     text = console.export_text()
     assert "aoi 90.0" in text and "b 70.0" not in text
+
+
+def test_a_metric_figure_costs_the_same_per_scenario() -> None:
+    """Panels on a fixed grid: no shared axes and no layout engine, whose cost grew faster
+    than the number of scenarios (32 scenarios took 4.8× as long as 8)."""
+    from crnsim.experiments.leaderboard import metric_figure
+
+    runs = pd.concat([small_runs().assign(scenario=lambda d, i=i: d.scenario + f"-{i}")
+                      for i in range(5)])  # fmt: skip
+    fig = metric_figure(leaderboard(runs), "mean_gospa", runs=5, quick=False)
+    axes = fig.get_axes()
+    assert len(axes) == 10 and fig.get_layout_engine() is None
+    assert all(len(ax.get_shared_y_axes().get_siblings(ax)) == 1 for ax in axes)
+    assert {ax.get_title() for ax in axes} == {f"s{j}-{i}" for j in (1, 2) for i in range(5)}
+    boxes = [ax.get_position() for ax in axes]
+    assert all(0 <= b.x0 < b.x1 <= 1 and 0 <= b.y0 < b.y1 <= 1 for b in boxes)
+    for i, a in enumerate(boxes):  # panels do not overlap
+        for b in boxes[:i]:
+            assert a.x1 <= b.x0 or b.x1 <= a.x0 or a.y1 <= b.y0 or b.y1 <= a.y0

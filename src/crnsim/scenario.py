@@ -63,9 +63,7 @@ class Scenario(BaseModel):
         description="L, side of the square region [0, L]^2 where births appear (m).",
     )
     speed_min: float = Field(1.0, ge=0.0, le=1e6, description="v_min, lowest target speed (m/s).")
-    speed_max: float = Field(
-        5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/s)."
-    )
+    speed_max: float = Field(5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/s).")
     initial_scene: Literal["steady", "empty"] = Field(
         "steady",
         description="'steady': start with Poisson(N̄ = p_s/p_r) targets; "
@@ -159,7 +157,9 @@ class Scenario(BaseModel):
 
     # --- time -----------------------------------------------------------------------------
     n_cpi: int = Field(2000, ge=1, le=10_000_000, description="Number of CPIs n simulated.")
-    dt: float = Field(1.0, ge=1e-6, le=1e6, description="CPI duration (s): a target moves speed·dt per CPI.")
+    dt: float = Field(
+        1.0, ge=1e-6, le=1e6, description="CPI duration (s): a target moves speed·dt per CPI."
+    )
 
     @model_validator(mode="before")
     @classmethod

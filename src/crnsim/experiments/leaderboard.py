@@ -169,25 +169,54 @@ def _scenario_tables(board: pd.DataFrame) -> dict[str, pd.DataFrame]:
 # --- figures --------------------------------------------------------------------------------
 
 
+#: Layout of a metric figure (inches): a panel's plot width, a character of a policy label,
+#: a policy's row, and the space a panel's title and x label take.
+PANEL_W, CHAR_W, ROW_H, PANEL_PAD = 2.9, 0.075, 0.24, 0.8
+
+
 def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -> Figure:
-    """One panel per scenario: each policy's mean and 95% interval, the reference dashed."""
+    """One panel per scenario: each policy's mean and 95% interval, the reference dashed.
+
+    Open markers: a bound or a policy over budget in that scenario (its label says which).
+    Panels are placed on a fixed grid (no shared axes, no layout engine), so drawing costs
+    the same per panel however many scenarios there are: the figure's cost is linear in
+    them (shared axes and the constrained layout grew faster).
+    """
     rows = board[board["metric"] == metric]
     scenarios = list(dict.fromkeys(rows["scenario"]))
     order = policy_order(board)
     colors = policy_colors(order)
+    name, better = COMPARE_METRICS.get(metric, (metric, "lower"))
+    direction = "higher" if better == "higher" else "lower"
+    title = (
+        f"{name}: mean and 95% interval over {runs} runs per point; {direction} is better; "
+        f"dashed: {REFERENCE}; open: a bound or over budget, not ranked"
+    )
+    if quick:
+        title = "QUICK MODE (few, short runs): " + title
+    panels = []
+    for scenario in scenarios:
+        g = rows[rows["scenario"] == scenario].set_index("policy")
+        notes = {str(p): str(n) for p, n in g["note"].items()}
+        panels.append((scenario, g, [policy_display(p, notes.get(p, "")) for p in order], notes))
+    label_w = 0.25 + CHAR_W * max((len(t) for _, _, labels, _ in panels for t in labels), default=0)
     ncols = min(4, len(scenarios))
     nrows = math.ceil(len(scenarios) / ncols)
-    height = 0.8 + nrows * (0.9 + 0.24 * len(order))
-    fig = Figure(figsize=(2.9 * ncols + 1.6, height), layout="constrained")
-    axes = fig.subplots(nrows, ncols, sharey=True, squeeze=False)
-    name, better = COMPARE_METRICS.get(metric, (metric, "lower"))
+    col_w = label_w + PANEL_W + 0.2
+    width = ncols * col_w + 0.2
+    # Wrapped to the figure's width (about 0.6 em a character), so no word is cut off.
+    chars = int(width * 72 / (0.6 * mpl.rcParams["font.size"]))
+    lines = textwrap.wrap(title, max(chars, 30))
+    top = 0.2 + 0.2 * len(lines)
+    axes_h = 0.3 + ROW_H * len(order)
+    height = top + nrows * (axes_h + PANEL_PAD) + 0.1
+    fig = Figure(figsize=(width, height))
     scale = 100.0 if metric == "frac_under_5m" else 1.0
-    for k, ax in enumerate(axes.flat):
-        if k >= len(scenarios):
-            ax.set_axis_off()
-            continue
-        g = rows[rows["scenario"] == scenarios[k]].set_index("policy")
-        notes = {str(p): str(n) for p, n in g["note"].items()}
+    for k, (scenario, g, labels, notes) in enumerate(panels):
+        row, col = divmod(k, ncols)
+        left = 0.1 + col * col_w + label_w
+        bottom = height - top - row * (axes_h + PANEL_PAD) - 0.3 - axes_h
+        ax = fig.add_axes((left / width, bottom / height, PANEL_W / width, axes_h / height))
         for y, policy in enumerate(order):
             if policy not in g.index:
                 continue
@@ -209,23 +238,13 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
             bar[0].set_gid(BY_AXIS)  # the policy is its y tick label
         if REFERENCE in g.index:
             ax.axvline(scale * float(g.loc[REFERENCE, "mean"]), color="0.6", ls="--", lw=0.8)
-        ax.set_title(scenarios[k], fontsize="medium")
-        ax.set_yticks(range(len(order)), [policy_display(p, notes.get(p, "")) for p in order])
+        ax.set_title(scenario, fontsize="medium")
+        ax.set_yticks(range(len(order)), labels)
         ax.set_ylim(len(order) - 0.5, -0.5)
         ax.grid(axis="x", color="0.9")
         ax.tick_params(axis="x", labelsize="small")
-        if k // ncols == nrows - 1 or k + ncols >= len(scenarios):
-            ax.set_xlabel(f"{name}{' (%)' if scale != 1 else ''}", fontsize="small")
-    direction = "higher" if better == "higher" else "lower"
-    title = (
-        f"{name}: mean and 95% interval over {runs} runs per point; {direction} is better; "
-        f"dashed: {REFERENCE}; open: a bound or over budget, not ranked"
-    )
-    if quick:
-        title = "QUICK MODE (few, short runs): " + title
-    # Wrapped to the figure's width (about 0.6 em a character), so no word is cut off.
-    chars = int(fig.get_figwidth() * 72 / (0.6 * mpl.rcParams["font.size"]))
-    fig.suptitle(textwrap.fill(title, max(chars, 30)), fontsize="medium")
+        ax.set_xlabel(f"{name}{' (%)' if scale != 1 else ''}", fontsize="small")
+    fig.suptitle("\n".join(lines), fontsize="medium", y=1.0 - 0.1 / height, va="top")
     return fig
 
 

@@ -7,6 +7,7 @@ and a user's from scenario files), its default policies, and the one grid they m
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Sequence
@@ -127,13 +128,18 @@ def select_scenarios(
                 f"{path}: scenario name {sc.name!r} is already taken; set another 'name'"
             )
         chosen.append(sc)
-    for i, a in enumerate(chosen):
-        for b in chosen[:i]:
-            if a.changes == b.changes:
-                raise ConfigError(
-                    f"{a.source}: scenario {a.name!r} is the same as scenario {b.name!r}"
-                )
+    seen: dict[str, SuiteScenario] = {}  # by their changes: linear in the scenarios
+    for a in chosen:
+        b = seen.setdefault(_key(a.changes), a)
+        if b is not a:
+            raise ConfigError(f"{a.source}: scenario {a.name!r} is the same as scenario {b.name!r}")
     return chosen
+
+
+def _key(changes: dict[str, Any]) -> str:
+    """A scenario's changes as a string, equal for equal changes (2 and 2.0 alike)."""
+    return json.dumps({k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                       for k, v in changes.items()}, sort_keys=True, default=str)  # fmt: skip
 
 
 def suite_grid(
@@ -163,11 +169,13 @@ def suite_grid(
         for point in points:
             if point.get("n_cpi", math.inf) > QUICK["n_cpi"]:
                 point.pop("n_cpi", None)
+    first: dict[str, int] = {}
     for i, point in enumerate(points):  # rows are told apart by their point's fields
-        if point in points[:i]:
-            other = scenarios[points.index(point)].name
+        other = first.setdefault(_key(point), i)
+        if other != i:
             raise ConfigError(
-                f"scenario {scenarios[i].name!r}: the same as scenario {other!r} with --quick"
+                f"scenario {scenarios[i].name!r}: the same as scenario "
+                f"{scenarios[other].name!r} with --quick"
             )
     return Grid(base=base, points=points, policies=pols, runs=runs, seed=seed)
 
