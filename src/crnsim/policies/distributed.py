@@ -10,12 +10,17 @@ after every period (the downlink is free).
 * ``aoii`` (Age of Incorrect Information): node k counts, per track j it holds, the
   consecutive periods s_kj in which the FC is wrong about j (no track j, or ‖node k's
   estimate − the FC's‖ > d_I). It pushes when max_j s_kj ≥ 1 and max_j s_kj + U ≥ θ_k,
-  U ~ U[0, 1); after each period θ_k ← max(1, θ_k + η (x_k − δ)), x_k = 1 if it pushed.
-  θ_k starts at 1, η = 0.05.
+  U ~ U[0, 1), where θ_k is the λ_k-quantile of the node's own scores max_j s_kj + U of
+  its recent periods: a threshold fitted to the node's statistics, set from the budget
+  before the first period (λ_k = 1 − δ: push in the top δ of one's periods) and adapted
+  after each, λ_k ← max(0, λ_k + η (x_k − δ)), x_k = 1 if the FC took its push, η = 0.2.
+  So each node spends δ from the first period on.
 
 Overflow (``overflow``): ``accept`` (default) — the FC takes every push, the load varies
 around C; ``cap`` — the FC keeps C pushes chosen uniformly at random, the others count as
-not sent. Both run only as compiled kernels: a node's decision uses node-side information
+not sent, and when fewer than C push it polls the shortfall uniformly at random among the
+others, as ``random`` would: the load is C in every period. Both run only as compiled
+kernels: a node's decision uses node-side information
 (its own tracks, the FC's broadcast) that no View carries, so they have no
 ``select(view, rng)``.
 """
@@ -38,7 +43,7 @@ OVERFLOWS = ("accept", "cap")
 
 
 @njit
-def random_into(u: FloatArray, delta: float, out: IntArray) -> int:  # pragma: no cover
+def random_into(u: FloatArray, delta: float, out: IntArray) -> int:
     """Nodes whose uniform is below δ into ``out``, ascending; returns how many."""
     n = 0
     for k in range(u.shape[0]):
@@ -48,27 +53,41 @@ def random_into(u: FloatArray, delta: float, out: IntArray) -> int:  # pragma: n
     return n
 
 
-@njit
-def aoii_into(
-    fc: Any,
-    sn: Any,
-    p: int,
-    wrong_for: FloatArray,
-    theta: FloatArray,
-    u: FloatArray,
-    threshold: float,
-    out: IntArray,
-) -> int:  # pragma: no cover - compiled
-    """The nodes that push this period into ``out``, ascending; returns how many.
+#: Columns of a node's row in the AoII state (:func:`new_state`): λ_k, then the weight of
+#: the periods seen, then the histogram of max_j s_kj (the last bin holds every larger value).
+LEVEL, SEEN, HIST = 0, 1, 2
 
-    ``wrong_for`` (P,) is s_kj per node track, updated in place; period ``p``'s snapshot
-    rows of ``sn`` (``crnsim.engine.loop.Snapshots``) are the tracks the nodes hold now;
-    ``fc`` holds the broadcast estimates.
+#: Bins of the histogram of max_j s_kj (values past the last bin share it).
+HIST_BINS = 256
+
+#: Weight a period's score keeps in the histogram after each later period: the node ranks
+#: its score among those of about its last 50 periods (the budget's deficit corrects the
+#: rest through λ_k).
+KEEP = 1.0 - 1.0 / 50.0
+
+
+def new_state(n_nodes: int, delta: float, bins: int = HIST_BINS) -> FloatArray:
+    """AoII's per-node state before the first period, (M, 2 + ``bins``): the quantile level
+    λ_k = 1 − δ (push in the top δ of one's own periods: the budget), no periods seen."""
+    state = np.zeros((n_nodes, HIST + bins))
+    state[:, LEVEL] = 1.0 - delta
+    return state
+
+
+@njit
+def worst_into(
+    fc: Any, sn: Any, p: int, wrong_for: FloatArray, threshold: float, worst: FloatArray
+) -> None:
+    """max_j s_kj of every node into ``worst`` (M,); ``wrong_for`` (P,) is s_kj per node
+    track, updated in place.
+
+    Period ``p``'s snapshot rows of ``sn`` are the tracks the nodes hold now; ``fc`` holds
+    the broadcast estimates. The FC is wrong about a track when it has no track of that id,
+    or its estimate is farther than d_I (``threshold``) from the node's.
     """
     lo, hi = sn.offsets[p], sn.offsets[p + 1]
     snap_track, snap_state, node_of, target_of = sn.track, sn.state, sn.node_of, sn.target_of
-    m = theta.shape[0]
-    worst = np.zeros(m)
+    worst[:] = 0.0
     for r in range(lo, hi):
         t = snap_track[r]
         j = target_of[t]
@@ -81,52 +100,86 @@ def aoii_into(
         k = node_of[t]
         if wrong_for[t] > worst[k]:
             worst[k] = wrong_for[t]
+
+
+@njit
+def percentile(row: FloatArray, score: float) -> float:
+    """Where ``score`` = max_j s_kj + U falls among the node's own scores so far, itself
+    included: (periods below + U · (periods at the same max_j s_kj, this one too)) / (seen +
+    1), in [0, 1). ``row`` is the node's row of the AoII state."""
+    w = math.floor(score)
+    b = min(int(w), row.shape[0] - HIST - 1)
+    below = 0.0
+    for i in range(b):
+        below += row[HIST + i]
+    return (below + (score - w) * (row[HIST + b] + 1.0)) / (row[SEEN] + 1.0)
+
+
+@njit
+def aoii_into(worst: FloatArray, state: FloatArray, u: FloatArray, out: IntArray) -> int:
+    """The nodes that push this period into ``out``, ascending; returns how many.
+
+    Node k pushes when max_j s_kj ≥ 1 and max_j s_kj + U ≥ θ_k, with θ_k the λ_k-quantile
+    of its own scores so far (:func:`percentile` ≥ λ_k); then the period's max_j s_kj joins
+    its histogram. ``worst`` (M,) is max_j s_kj, ``state`` (M, 2 + bins) the AoII state
+    (:func:`new_state`), ``u`` (M,) the period's uniforms U.
+    """
     n = 0
-    for k in range(m):
-        if worst[k] >= 1.0 and worst[k] + u[k] >= theta[k]:
+    last = state.shape[1] - HIST - 1
+    for k in range(worst.shape[0]):
+        if worst[k] >= 1.0 and percentile(state[k], worst[k] + u[k]) >= state[k, LEVEL]:
             out[n] = k
             n += 1
+        for i in range(HIST, state.shape[1]):  # older periods weigh less: the recent ones count
+            state[k, i] *= KEEP
+        state[k, HIST + min(int(worst[k]), last)] += 1.0
+        state[k, SEEN] = state[k, SEEN] * KEEP + 1.0
     return n
 
 
 @njit
-def cap_into(out: IntArray, n: int, capacity: int, u: FloatArray) -> int:  # pragma: no cover
-    """Keep ``capacity`` of the ``n`` pushes, those with the smallest uniforms (uniformly at
-    random), ascending; returns how many are kept."""
-    if n <= capacity:
-        return n
-    key = np.empty(n)
+def cap_into(out: IntArray, n: int, capacity: int, u: FloatArray) -> int:
+    """Exactly ``capacity`` nodes into ``out``, ascending; returns ``capacity``.
+
+    Of the ``n`` pushes in ``out[:n]``, keep ``capacity`` chosen uniformly at random (those
+    with the smallest uniforms ``u`` (M,)); when fewer pushed, the FC polls the shortfall,
+    uniformly at random among the nodes that did not push (again by the smallest ``u``), as
+    ``random`` would. So the load is C in every period.
+    """
+    m = u.shape[0]
+    pushed = np.zeros(m, dtype=np.bool_)
     for c in range(n):
-        key[c] = u[out[c]]
-    keep = np.sort(out[:n][np.argsort(key, kind="mergesort")[:capacity]])
+        pushed[out[c]] = True
+    key = np.empty(m)
+    for k in range(m):  # pushes first, each group in the order of its uniforms
+        key[k] = u[k] if pushed[k] else 1.0 + u[k]
+    keep = np.sort(np.argsort(key, kind="mergesort")[:capacity])
     for c in range(capacity):
         out[c] = keep[c]
     return capacity
 
 
 @njit
-def adapt(
-    theta: FloatArray, pushed: IntArray, delta: float, eta: float
-) -> None:  # pragma: no cover
-    """θ_k ← max(1, θ_k + η (x_k − δ)) for every node."""
-    x = np.zeros(theta.shape[0])
-    for c in range(pushed.shape[0]):
-        x[pushed[c]] = 1.0
-    for k in range(theta.shape[0]):
-        theta[k] = max(1.0, theta[k] + eta * (x[k] - delta))
+def adapt(state: FloatArray, x: FloatArray, delta: float, eta: float) -> None:
+    """λ_k ← max(0, λ_k + η (x_k − δ)) for every node; ``x`` (M,) is 1 where the FC took
+    node k's push, else 0. (Past 1, no score reaches λ_k: the node waits until it is back
+    within its budget, and λ_k − λ_k[0] stays η times its pushes beyond the budget.)"""
+    for k in range(state.shape[0]):
+        state[k, LEVEL] = max(0.0, state[k, LEVEL] + eta * (x[k] - delta))
 
 
-#: The compiled state: (δ, η, 1.0 if cap, C, d_I) (5,); AoII's θ_k (M,) and s_kj per node
-#: track (P,); the block's uniforms (periods, 2M): per node whether to push, then its
-#: place under a cap.
-State = namedtuple("State", "constants theta wrong_for uniforms")
+#: The compiled state: (δ, η, 1.0 if cap, C, d_I) (5,); the per-node state (M, ·) of
+#: :func:`new_state` (AoII's λ_k and score histogram; no columns used by ``dist-random``);
+#: s_kj per node track (P,); the block's uniforms (periods, 2M): per node whether to push,
+#: then its place under a cap.
+State = namedtuple("State", "constants nodes wrong_for uniforms")
 DELTA, ETA, CAP, CAPACITY, THRESHOLD = range(5)
 
 
 @njit
 def _capped(st: Any, p: int, n: int, out: IntArray) -> int:
     if st.constants[CAP] != 0.0:
-        m = st.theta.shape[0]
+        m = st.nodes.shape[0]
         return cap_into(out, n, int(st.constants[CAPACITY]), st.uniforms[p, m:])
     return n
 
@@ -141,15 +194,22 @@ def random_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available
 @njit
 def aoii_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available: Any,
                 out: IntArray) -> int:  # fmt: skip
+    """The nodes that push (capped and topped up to C under ``cap``) into ``out``; then
+    each node's level adapts to whether the FC took its push (a node the FC polled to fill
+    the shortfall did not push: x_k = 0)."""
     m = available.shape[0]
-    n = aoii_into(fc, sn, p, st.wrong_for, st.theta, st.uniforms[p, :m],
-                  st.constants[THRESHOLD], out)  # fmt: skip
-    return _capped(st, p, n, out)
-
-
-@njit
-def adapt_kernel(st: Any, selected: IntArray, reports: Any) -> None:
-    adapt(st.theta, selected, st.constants[DELTA], st.constants[ETA])
+    worst = np.empty(m)
+    worst_into(fc, sn, p, st.wrong_for, st.constants[THRESHOLD], worst)
+    n = aoii_into(worst, st.nodes, st.uniforms[p, :m], out)
+    pushed = np.zeros(m)
+    for c in range(n):
+        pushed[out[c]] = 1.0
+    n = _capped(st, p, n, out)
+    x = np.zeros(m)
+    for c in range(n):
+        x[out[c]] = pushed[out[c]]
+    adapt(st.nodes, x, st.constants[DELTA], st.constants[ETA])
+    return n
 
 
 @njit
@@ -161,12 +221,12 @@ def run_random(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: i
 @njit
 def run_aoii(st: Any, fc: Any, prm: Any, sn: Any, rec: Any, rep: Any, first: int, p: int,
              status: Any) -> int:  # fmt: skip
-    return run_periods(aoii_kernel, adapt_kernel, st, fc, prm, sn, rec, rep, first, p, status)
+    return run_periods(aoii_kernel, no_observe, st, fc, prm, sn, rec, rep, first, p, status)
 
 
 def draw_block(st: Any, rng: np.random.Generator, n_periods: int) -> Any:
     """The block's uniforms, (periods, 2M), from the policy stream."""
-    return st._replace(uniforms=rng.random((n_periods, 2 * st.theta.shape[0])))
+    return st._replace(uniforms=rng.random((n_periods, 2 * st.nodes.shape[0])))
 
 
 class _Distributed(KernelPolicy):
@@ -184,13 +244,15 @@ class _Distributed(KernelPolicy):
                 f"unknown overflow {self.overflow!r} (choose from {', '.join(OVERFLOWS)})"
             )
 
-    def _state(self, setting: Setting, eta: float, n_tracks: int) -> Any:
+    def _state(self, setting: Setting, eta: float, n_tracks: int, bins: int) -> Any:
         self.validate()
         sc = setting.scenario
         m = sc.n_nodes
-        constants = np.array([sc.n_selected / m, eta, 1.0 if self.overflow == "cap" else 0.0,
+        delta = sc.n_selected / m
+        constants = np.array([delta, eta, 1.0 if self.overflow == "cap" else 0.0,
                               sc.n_selected, sc.flag_threshold])  # fmt: skip
-        return State(constants, np.ones(m), np.zeros(n_tracks), np.zeros((0, 2 * m)))
+        return State(constants, new_state(m, delta, bins), np.zeros(n_tracks),
+                     np.zeros((0, 2 * m)))  # fmt: skip
 
 
 class DistRandom(_Distributed):
@@ -198,7 +260,7 @@ class DistRandom(_Distributed):
 
     def kernels(self, setting: Setting) -> Kernels:
         """The compiled form; K[t] may hold up to M nodes."""
-        state = self._state(setting, 0.0, 0)
+        state = self._state(setting, 0.0, 0, 0)
         return Kernels(random_kernel, no_observe, state, setting.scenario.n_nodes,
                        block=draw_block, run=run_random)  # fmt: skip
 
@@ -214,10 +276,12 @@ class AoII(_Distributed):
     ----------
     overflow : {"accept", "cap"}
     eta : float
-        η, the step of the threshold θ_k (default 0.05).
+        η, the step of the quantile level λ_k per push above or below the budget (default
+        0.2: over default-length runs at C = 2, 5, 10 the mean load stayed within 0 to
+        −3.4% of C, where 0.05 gave −1.4% to +2.3%).
     """
 
-    def __init__(self, overflow: str = "accept", eta: float = 0.05) -> None:
+    def __init__(self, overflow: str = "accept", eta: float = 0.2) -> None:
         super().__init__(overflow)
         self.eta = eta
 
@@ -231,6 +295,6 @@ class AoII(_Distributed):
 
     def kernels(self, setting: Setting) -> Kernels:
         """The compiled form; K[t] may hold up to M nodes."""
-        state = self._state(setting, float(self.eta), setting.n_node_tracks)
-        return Kernels(aoii_kernel, adapt_kernel, state, setting.scenario.n_nodes,
+        state = self._state(setting, float(self.eta), setting.n_node_tracks, HIST_BINS)
+        return Kernels(aoii_kernel, no_observe, state, setting.scenario.n_nodes,
                        block=draw_block, run=run_aoii)  # fmt: skip
