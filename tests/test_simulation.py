@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 
 import crnsim
 from crnsim.policies import AoI, make_policy
-from crnsim.simulation import streams
+from crnsim.simulation import stream_seeds, streams
 
 
 def test_same_seed_same_tables_bit_for_bit():
@@ -153,6 +153,12 @@ def test_streams_are_independent_children_of_one_seed():
     a, b = streams(5), streams(5)
     assert a["scene"].random() == b["scene"].random()
     assert a["scene"].random() != a["noise"].random()
+    # spawned children of SeedSequence(seed), not SeedSequence(seed + i): with those, seed
+    # 5's schedule would be seed 6's scene, and neighbouring runs would share streams
+    for i, child in enumerate(stream_seeds(5).values()):
+        assert (child.entropy, child.spawn_key) == (5, (i,))
+    draws = {(s, name): g.random() for s in (5, 6) for name, g in streams(s).items()}
+    assert len(set(draws.values())) == len(draws)
 
 
 @pytest.mark.slow

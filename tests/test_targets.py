@@ -1,4 +1,5 @@
 import numpy as np
+import pandas as pd
 import pytest
 
 from crnsim.scenario import Scenario
@@ -91,3 +92,18 @@ def test_lifetimes_are_geometric():
     life = h.retired[done] - h.born[done]  # scene steps taken, Geometric(p_r)
     n = done.sum()
     assert abs(life.mean() - 200.0) < 4 * 200.0 / np.sqrt(n)
+
+
+def test_a_target_is_not_live_in_the_cpi_it_retires():
+    """Retiring is part of a scene step: a target born in CPI b that retires at its first
+    step (CPI b + 1) is live in b only, which happens with probability p_r."""
+    h = history(3, n_cpi=4000, initial_scene="empty", retire_prob=0.5, birth_rate=0.5)
+    done = (h.born >= 0) & (h.born < 3990)
+    n_rows = h.n_rows[done]
+    assert n_rows.min() == 1
+    frac = (n_rows == 1).mean()
+    assert abs(frac - 0.5) < 5 * np.sqrt(0.25 / done.sum())
+    assert (h.retired[done] == h.last[done] + 1).all()
+    tt = h.truth_table()
+    dead = pd.DataFrame({"target_id": np.flatnonzero(done), "cpi": h.retired[done]})
+    assert dead.merge(tt, on=["target_id", "cpi"]).empty  # no row in its retirement CPI

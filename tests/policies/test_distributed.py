@@ -109,3 +109,14 @@ def test_the_oracle_uses_ground_truth_and_beats_feasible_policies_on_error():
     aoi = crnsim.simulate(sc, "aoi", seed=6).summary()
     assert Oracle.uses_ground_truth
     assert oracle["mean_error"] < aoi["mean_error"]
+
+
+def test_the_oracle_counts_a_missed_target_as_half_the_region():
+    """A target without an FC track weighs L/2 in the oracle's gain (not L)."""
+    from crnsim.simulation import streams
+    from crnsim.targets import simulate_targets
+
+    sc = crnsim.Scenario(region_size=600.0, alpha=0.03)
+    truth = simulate_targets(sc, streams(0)["scene"])
+    state = Oracle().kernels(compiled.Setting(sc, 0, truth)).state
+    assert state.constants.tolist() == [300.0, 0.03]
