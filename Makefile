@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup reproduce test lint typecheck quick bench docs clean
+.PHONY: setup reproduce test coverage lint typecheck quick bench docs clean
 
 setup: $(STAMP)
 
@@ -27,6 +27,15 @@ test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/mypy src/crnsim
+
+# Coverage of the model's modules, compiled kernels included: numba's JIT off, so every
+# @njit function runs as the Python it is written in (slow: a subset of the tests).
+COVERAGE_TESTS ?= tests/test_kalman.py tests/test_targets.py tests/test_gospa.py \
+	tests/test_fusion.py tests/policies/test_distributed.py tests/policies/test_aoi.py
+coverage: $(STAMP)
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider \
+		-m "not slow" $(COVERAGE_TESTS)
+	$(BIN)/python -m coverage report
 
 docs: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[docs]'

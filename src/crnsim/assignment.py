@@ -14,7 +14,7 @@ IntArray = npt.NDArray[np.intp]
 
 
 @njit
-def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
+def _assignment(cost: FloatArray) -> IntArray:
     """Minimum-cost assignment of every row of ``cost`` (r, s), r ≤ s, to a distinct
     column: the shortest-augmenting-path Hungarian algorithm with potentials, O(r² s).
     Returns the column of each row. NaN and +∞ costs count as worse, and −∞ as better, than
@@ -74,7 +74,7 @@ def _assignment(cost: FloatArray) -> IntArray:  # pragma: no cover - compiled
 
 
 @njit
-def _finite(cost: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+def _finite(cost: FloatArray) -> FloatArray:
     """``cost`` with NaN and +∞ replaced by one value above, and −∞ by one below, anything
     an assignment of finite costs can add up to (the potentials stay finite)."""
     lo, hi = 0.0, 0.0

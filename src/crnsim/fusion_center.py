@@ -134,7 +134,7 @@ def gather(
     variances: FloatArray,
     track_variance: FloatArray,
     predicted: bool = True,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """What a policy sees: ages (J,), visibility (M, J), variances (M, J) and the FC's own
     position variance s_j predicted to CPI ``cpi`` (J,), of the active tracks, ascending.
 
@@ -409,7 +409,7 @@ def advance_ages(
 @njit
 def apply(
     fc: Any, prm: FloatArray, sn: Any, p: int, period: int, selected: IntArray, rec: Any, rep: Any
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Steps 3–8 of update period ``period`` (0-based in the run; ``p`` in the block ``sn``),
     and its record.
 
@@ -449,7 +449,7 @@ def apply(
 
 
 @njit
-def has_room(fc: Any, sn: Any, p: int, rec: Any) -> bool:  # pragma: no cover - compiled
+def has_room(fc: Any, sn: Any, p: int, rec: Any) -> bool:
     """Whether ``rec`` can take period ``p`` of ``sn``: its rows are at most the active
     tracks plus the reports."""
     need = fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p]

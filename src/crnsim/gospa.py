@@ -33,7 +33,7 @@ IntArray = npt.NDArray[np.intp]
 
 
 @njit
-def _find(parent: IntArray, a: int) -> int:  # pragma: no cover - compiled
+def _find(parent: IntArray, a: int) -> int:
     while parent[a] != a:
         parent[a] = parent[parent[a]]
         a = parent[a]
@@ -41,9 +41,7 @@ def _find(parent: IntArray, a: int) -> int:  # pragma: no cover - compiled
 
 
 @njit
-def _link_by_grid(
-    x: FloatArray, y: FloatArray, c: float, parent: IntArray
-) -> None:  # pragma: no cover
+def _link_by_grid(x: FloatArray, y: FloatArray, c: float, parent: IntArray) -> None:
     """Union every pair closer than c, finding them through grid buckets of cell c (a pair
     closer than c lies in neighbouring cells)."""
     n, m = x.shape[0], y.shape[0]
@@ -81,7 +79,7 @@ def _link_by_grid(
 @njit
 def _cluster(
     x: FloatArray, y: FloatArray, xs: IntArray, ys: IntArray, c: float, p: float
-) -> tuple[float, int]:  # pragma: no cover - compiled
+) -> tuple[float, int]:
     """The optimal assignment within one cluster: (Σ d^p of pairs closer than c, pairs)."""
     flip = xs.shape[0] > ys.shape[0]
     r, q = (ys, xs) if flip else (xs, ys)
@@ -105,7 +103,7 @@ def _cluster(
 @njit
 def gospa_parts(
     x: FloatArray, y: FloatArray, c: float, p: float
-) -> tuple[float, float, float, int]:  # pragma: no cover - compiled
+) -> tuple[float, float, float, int]:
     """(localisation, missed, false, assigned pairs) of GOSPA between X (n, 2) and Y (m, 2).
 
     The parts are in m^p; GOSPA = (localisation + missed + false)^(1/p).
@@ -116,7 +114,7 @@ def gospa_parts(
 @njit
 def _parts(
     x: FloatArray, y: FloatArray, c: float, p: float, work: IntArray
-) -> tuple[float, float, float, int]:  # pragma: no cover - compiled
+) -> tuple[float, float, float, int]:
     """:func:`gospa_parts`, with ``work`` (≥ 4 (n + m) integers) as its scratch space."""
     n, m = x.shape[0], y.shape[0]
     half = c**p / 2.0
@@ -187,7 +185,7 @@ def gospa_per_period(
     c: float,
     p: float,
     out: FloatArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """GOSPA of every update period into ``out`` (U, 4): gospa, localisation, missed, false.
 
     ``truth`` is the ground truth's :class:`~crnsim.targets.Truth` arrays (targets sorted

@@ -104,7 +104,7 @@ TrackRows = namedtuple("TrackRows", "period ids pos age")
 @njit
 def track_errors(
     period_cpi: IntArray, rows: Any, truth: Any, threshold: float
-) -> tuple[BoolArray, FloatArray, FloatArray]:  # pragma: no cover - compiled
+) -> tuple[BoolArray, FloatArray, FloatArray]:
     """For each recorded (period, track) row: whether its target is live then, and the
     position error if so (``live``, ``err``); per period (``sums``, (U, 5)): the tracks, the
     live ones, the sum of the ages, the sum of the errors and the live ones with an error

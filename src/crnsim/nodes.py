@@ -127,7 +127,7 @@ def _node_block(
     n1: int,
     params: FloatArray,
     trace: bool,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Run the node filters over CPIs ``n0 … n1 − 1``, in place.
 
     ``params`` is (dt, q_pp, q_pv, q_vv, d_I, v_max², n_cpi). In each CPI: drop the tracks the

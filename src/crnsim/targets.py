@@ -204,7 +204,7 @@ def _move(
     dt: float,
     position: FloatArray,
     velocity: FloatArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Fill each target's rows, in place: its position and the velocity it holds after the
     CPI's turn.
 

@@ -71,7 +71,7 @@ def python_periods(
     p_start: int,
     sel: IntArray,
     status: IntArray,
-) -> Any:  # pragma: no cover - compiled
+) -> Any:
     """The block's update periods from ``p_start`` on, for a policy that runs as Python.
 
     A compiled generator: for each period it polls and gathers what the FC knows, yields

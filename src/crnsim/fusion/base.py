@@ -37,7 +37,7 @@ def fuse_groups(
     cov: FloatArray,
     out_state: FloatArray,
     out_cov: FloatArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Fuse report rows by group into ``out_state`` (G, 4) and ``out_cov`` (G, 3), in place.
 
     ``MEAN``: the simple average of states and of covariances (the paper).

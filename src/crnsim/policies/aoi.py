@@ -86,7 +86,7 @@ INDEX_CODES = dict(zip(INDICES, (int(i) for i in Index), strict=True))
 
 
 @njit
-def _miss_probability(n_nodes: int, capacity: int, v: int) -> float:  # pragma: no cover
+def _miss_probability(n_nodes: int, capacity: int, v: int) -> float:
     """C(M − v, C) / C(M, C): the chance that C nodes drawn at random miss all v nodes."""
     if n_nodes - v < capacity:
         return 0.0
@@ -111,7 +111,7 @@ def weights_into(
     capacity: int,
     w: FloatArray,
     nw: FloatArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """``W_kj = α̃_k F_kj`` into ``w`` (M, J) and ``α̃_k`` into ``nw`` (M,).
 
     F_kj = I_j / σ_kj^b if VISIBLE, γ if NOT_VISIBLE, β if UNKNOWN, with b = ``quality``

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 
 
 @njit
-def select_into(available: BoolArray, out: IntArray) -> None:  # pragma: no cover - compiled
+def select_into(available: BoolArray, out: IntArray) -> None:
     """Every node in index order if ``out.size`` ≥ M; else the first ``out.size`` nodes,
     available ones first, each group by lowest index."""
     if out.shape[0] >= available.shape[0]:

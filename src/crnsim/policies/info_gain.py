@@ -41,7 +41,7 @@ def unknown_precision(scenario: Scenario) -> float:
 
 
 @njit
-def _gain(rho: FloatArray, s: FloatArray, acc: FloatArray, k: int) -> float:  # pragma: no cover
+def _gain(rho: FloatArray, s: FloatArray, acc: FloatArray, k: int) -> float:
     g = 0.0
     for j in range(s.shape[0]):
         if rho[k, j] > 0.0:
@@ -58,7 +58,7 @@ def select_into(
     alpha: float,
     unknown: float,
     out: IntArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Lazy greedy maximisation of Gain(K) into ``out`` (``out.size`` nodes)."""
     m, n_tracks = visibility.shape
     n = out.shape[0]

@@ -38,7 +38,7 @@ def select_into(
     available: BoolArray,
     alpha: float,
     out: IntArray,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """The greedy truth-aware choice into ``out``. The node tracks held now are period
     ``p``'s snapshot rows of ``sn`` (``crnsim.engine.loop.Snapshots``); ``truth`` is the
     ground truth's :class:`~crnsim.targets.Truth`."""

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 
 @njit
-def select_into(uniforms: FloatArray, out: IntArray) -> None:  # pragma: no cover - compiled
+def select_into(uniforms: FloatArray, out: IntArray) -> None:
     """The ``out.size`` nodes with the smallest of M independent uniforms, smallest first:
     a uniformly random subset, in uniformly random order."""
     order = np.argsort(uniforms, kind="mergesort")

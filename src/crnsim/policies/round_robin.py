@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 
 @njit
-def select_into(start: int, n_nodes: int, out: IntArray) -> None:  # pragma: no cover
+def select_into(start: int, n_nodes: int, out: IntArray) -> None:
     """The ``out.size`` nodes from ``start`` on, cyclically."""
     for c in range(out.shape[0]):
         out[c] = (start + c) % n_nodes

@@ -140,9 +140,7 @@ def enumerable(n_nodes: int, capacity: int) -> bool:
 
 # --- the compiled solvers: each takes (W (M, J), n with 1 <= n <= M, node_weight (M,)) ----
 @njit
-def solve_into(
-    code: int, w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> bool:  # pragma: no cover - compiled
+def solve_into(code: int, w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> bool:
     """Select ``n`` nodes into ``out`` by method ``code``; False if exact coverage needs
     the integer program (more than the enumeration limit of subsets)."""
     if n == 0:
@@ -166,7 +164,7 @@ def solve_into(
 
 
 @njit
-def _n_combinations(m: int, n: int) -> int:  # pragma: no cover - compiled
+def _n_combinations(m: int, n: int) -> int:
     """C(m, n), or some number above the enumeration limit once it passes it."""
     total = 1
     for i in range(n):
@@ -177,7 +175,7 @@ def _n_combinations(m: int, n: int) -> int:  # pragma: no cover - compiled
 
 
 @njit
-def _fill(out: IntArray, n_chosen: int, n: int, nw: FloatArray) -> None:  # pragma: no cover
+def _fill(out: IntArray, n_chosen: int, n: int, nw: FloatArray) -> None:
     """Complete ``out[:n_chosen]`` to ``n`` nodes with the others by node weight
     descending, then lowest index."""
     m = nw.shape[0]
@@ -196,9 +194,7 @@ def _fill(out: IntArray, n_chosen: int, n: int, nw: FloatArray) -> None:  # prag
 
 
 @njit
-def _greedy_matching(
-    w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> None:  # pragma: no cover - compiled
+def _greedy_matching(w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> None:
     """Repeatedly the largest remaining W_kj (row-major first among ties); delete its row
     and column; fill by node weight. Entries that are NaN or −∞ are never picked: when only
     such entries remain, the rest is filled by node weight (no node twice)."""
@@ -227,9 +223,7 @@ def _greedy_matching(
 
 
 @njit
-def _hungarian(
-    w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> None:  # pragma: no cover - compiled
+def _hungarian(w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> None:
     """A maximum-weight assignment of nodes to tracks, then the n nodes with the largest
     assigned weight (ties by node weight, then lowest index); fill by node weight."""
     m, n_tracks = w.shape
@@ -268,7 +262,7 @@ def _hungarian(
 @njit
 def _top(
     score: FloatArray, nw: FloatArray, open_: BoolArray, n: int, out: IntArray, at: int
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """The ``n`` open nodes with the largest score (ties by node weight, then lowest
     index) into ``out[at:]``, closing them."""
     for c in range(n):
@@ -283,9 +277,7 @@ def _top(
 
 
 @njit
-def _additive(
-    w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> None:  # pragma: no cover - compiled
+def _additive(w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> None:
     """The n largest row sums; ties by node weight, then lowest index."""
     m = w.shape[0]
     total = np.zeros(m)
@@ -296,9 +288,7 @@ def _additive(
 
 
 @njit
-def _coverage_greedy(
-    w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> None:  # pragma: no cover - compiled
+def _coverage_greedy(w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> None:
     """Greedy maximisation of f(K) = Σ_j max_{k∈K} W_kj (first pick: the largest row
     sum, since f(∅) contributes nothing)."""
     m, n_tracks = w.shape
@@ -322,9 +312,7 @@ def _coverage_greedy(
 
 
 @njit
-def _coverage_enumerate(
-    w: FloatArray, n: int, nw: FloatArray, out: IntArray
-) -> None:  # pragma: no cover - compiled
+def _coverage_enumerate(w: FloatArray, n: int, nw: FloatArray, out: IntArray) -> None:
     """Exact coverage by enumerating every n-subset in lexicographic order.
 
     Ties in the objective go to the larger Σ node weight, then to the lexicographically

@@ -65,7 +65,7 @@ def index_into(counts: IntArray, means: FloatArray, t: int, c: float, out: Float
 @njit
 def select_into(
     available: BoolArray, counts: IntArray, means: FloatArray, t: int, c: float, out: IntArray
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """``out.size`` nodes: available first, each group by index descending, then lowest node."""
     m = counts.shape[0]
     index = np.empty(m)
@@ -95,7 +95,7 @@ def observe_into(
     variance: FloatArray,
     n_tracks: int,
     mean_reward: bool,
-) -> None:  # pragma: no cover - compiled
+) -> None:
     """Score each selected node's report rows (node (R,), variance (R,)) and update the
     counts and running means in place. A selected node with no rows gets reward 0."""
     m = counts.shape[0]
