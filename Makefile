@@ -30,8 +30,10 @@ test: $(STAMP)
 
 # Coverage of the model's modules, compiled kernels included: numba's JIT off, so every
 # @njit function runs as the Python it is written in (slow: a subset of the tests).
-COVERAGE_TESTS ?= tests/test_kalman.py tests/test_targets.py tests/test_gospa.py \
-	tests/test_fusion.py tests/policies/test_distributed.py tests/policies/test_aoi.py
+COVERAGE_TESTS ?= tests/test_kalman.py tests/test_targets.py \
+	tests/test_gospa.py::test_gospa_is_the_definition tests/test_gospa.py::test_parts_by_hand \
+	tests/policies/test_distributed.py::test_the_dither_decides_at_the_level \
+	tests/policies/test_distributed.py::test_cap_keeps_the_pushers_of_the_smallest_uniforms_and_fills_the_shortfall
 coverage: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider \
 		-m "not slow" $(COVERAGE_TESTS)
