@@ -84,7 +84,10 @@ FAULTS = (
         "targets.py",
         "last = np.minimum(retire_cpi - 1, n_cpi - 1)",
         "last = np.minimum(retire_cpi, n_cpi - 1)",
-        ("tests/test_targets.py::test_a_target_is_not_live_in_the_cpi_it_retires",),
+        (
+            "tests/test_targets.py::test_a_target_is_not_live_in_the_cpi_it_retires",
+            "tests/test_targets.py::test_the_target_process_equals_a_literal_cpi_by_cpi_reference",
+        ),
         "a target live in the CPI it retires",
     ),
 )

@@ -107,3 +107,33 @@ def test_a_target_is_not_live_in_the_cpi_it_retires():
     tt = h.truth_table()
     dead = pd.DataFrame({"target_id": np.flatnonzero(done), "cpi": h.retired[done]})
     assert dead.merge(tt, on=["target_id", "cpi"]).empty  # no row in its retirement CPI
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"n_cpi": 600},
+        {"n_cpi": 400, "dt": 2.0, "turn_prob": 0.05},
+        {"n_cpi": 500, "initial_scene": "empty", "retire_on_exit": True, "region_size": 300.0},
+        {"n_cpi": 300, "retire_prob": 0.2, "birth_rate": 0.8},
+    ],
+)
+def test_the_target_process_equals_a_literal_cpi_by_cpi_reference(kw):
+    """tests/literal_targets.py moves target objects CPI by CPI (sharing no code with
+    crnsim.targets, only the documented draws): the same live targets in every CPI, at the
+    same positions and velocities."""
+    from tests.literal_targets import literal_truth
+
+    sc = Scenario(**kw)
+    for seed in range(3):
+        want = literal_truth(sc, np.random.default_rng(seed))
+        tt = simulate_targets(sc, np.random.default_rng(seed)).truth_table()
+        got = {
+            (c, j): (x, y, vx, vy)
+            for c, j, x, y, vx, vy in tt[["cpi", "target_id", "x", "y", "vx", "vy"]].itertuples(
+                index=False
+            )
+        }
+        assert got.keys() == want.keys(), seed
+        diff = max(np.max(np.abs(np.subtract(got[k], want[k]))) for k in want)
+        assert diff <= 1e-9 * sc.region_size, (seed, diff)
