@@ -73,7 +73,8 @@ def test_options_and_config(tmp_path):
         "2",
     )
     assert res.exit_code == 0, res.output
-    assert "M = 6, C = 2, 150 CPIs" in res.output.replace("\n", " ")
+    text = " ".join(res.output.split())
+    assert "M = 6, C = 2 (load 2.00 ± 0.00 reports per period), 150 CPIs" in text
 
 
 @pytest.mark.parametrize(
