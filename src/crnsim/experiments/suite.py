@@ -130,13 +130,13 @@ def select_scenarios(
         chosen.append(sc)
     seen: dict[str, SuiteScenario] = {}  # by their changes: linear in the scenarios
     for a in chosen:
-        b = seen.setdefault(_key(a.changes), a)
+        b = seen.setdefault(_changes_key(a.changes), a)
         if b is not a:
             raise ConfigError(f"{a.source}: scenario {a.name!r} is the same as scenario {b.name!r}")
     return chosen
 
 
-def _key(changes: dict[str, Any]) -> str:
+def _changes_key(changes: dict[str, Any]) -> str:
     """A scenario's changes as a string, equal for equal changes (2 and 2.0 alike)."""
     return json.dumps({k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
                        for k, v in changes.items()}, sort_keys=True, default=str)  # fmt: skip
@@ -171,7 +171,7 @@ def suite_grid(
                 point.pop("n_cpi", None)
     first: dict[str, int] = {}
     for i, point in enumerate(points):  # rows are told apart by their point's fields
-        other = first.setdefault(_key(point), i)
+        other = first.setdefault(_changes_key(point), i)
         if other != i:
             raise ConfigError(
                 f"scenario {scenarios[i].name!r}: the same as scenario "
