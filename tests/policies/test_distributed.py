@@ -99,7 +99,7 @@ def test_a_subclass_of_a_distributed_policy_runs_compiled_unless_it_overrides_a_
         crnsim.simulate(sc, AoII(), seed=0).periods
     )
     sub = type("Mine", (AoII,), {"observe": lambda self, reports: None})()
-    with pytest.raises(ConfigError, match=r"has no select.*and no compiled kernels"):
+    with pytest.raises(ConfigError, match=r"overrides observe of a compiled policy"):
         crnsim.simulate(sc, sub, seed=0)
 
 

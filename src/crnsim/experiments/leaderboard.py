@@ -169,9 +169,10 @@ def _scenario_tables(board: pd.DataFrame) -> dict[str, pd.DataFrame]:
 # --- figures --------------------------------------------------------------------------------
 
 
-#: Layout of a metric figure (inches): a panel's plot width, a character of a policy label,
-#: a policy's row, and the space a panel's title and x label take.
-PANEL_W, CHAR_W, ROW_H, PANEL_PAD = 2.9, 0.075, 0.24, 0.8
+#: Layout of a metric figure: a panel's plot width (inches); in ems of the font size, a
+#: character of a policy label, a policy's row (at least ROW_MIN inches), a panel's title
+#: above it and its tick labels and x label below it.
+PANEL_W, CHAR_EM, ROW_EM, ROW_MIN, TITLE_EM, BELOW_EM = 2.9, 0.62, 1.7, 0.24, 1.9, 3.6
 
 
 def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -> Figure:
@@ -199,23 +200,25 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
         g = rows[rows["scenario"] == scenario].set_index("policy")
         notes = {str(p): str(n) for p, n in g["note"].items()}
         panels.append((scenario, g, [policy_display(p, notes.get(p, "")) for p in order], notes))
-    label_w = 0.25 + CHAR_W * max((len(t) for _, _, labels, _ in panels for t in labels), default=0)
+    em = float(mpl.rcParams["font.size"]) / 72.0  # inches
+    longest = max((len(t) for _, _, labels, _ in panels for t in labels), default=0)
+    label_w = 0.2 + CHAR_EM * em * longest
     ncols = min(4, len(scenarios))
     nrows = math.ceil(len(scenarios) / ncols)
-    col_w = label_w + PANEL_W + 0.2
+    col_w = label_w + PANEL_W + 0.4
     width = ncols * col_w + 0.2
     # Wrapped to the figure's width (about 0.6 em a character), so no word is cut off.
-    chars = int(width * 72 / (0.6 * mpl.rcParams["font.size"]))
-    lines = textwrap.wrap(title, max(chars, 30))
-    top = 0.2 + 0.2 * len(lines)
-    axes_h = 0.3 + ROW_H * len(order)
-    height = top + nrows * (axes_h + PANEL_PAD) + 0.1
+    lines = textwrap.wrap(title, max(int(width / (0.6 * em)), 30))
+    top = 0.15 + 1.4 * em * len(lines)
+    axes_h = 0.3 + max(ROW_MIN, ROW_EM * em) * len(order)
+    panel_h = TITLE_EM * em + axes_h + BELOW_EM * em
+    height = top + nrows * panel_h + 0.1
     fig = Figure(figsize=(width, height))
     scale = 100.0 if metric == "frac_under_5m" else 1.0
     for k, (scenario, g, labels, notes) in enumerate(panels):
         row, col = divmod(k, ncols)
         left = 0.1 + col * col_w + label_w
-        bottom = height - top - row * (axes_h + PANEL_PAD) - 0.3 - axes_h
+        bottom = height - top - row * panel_h - TITLE_EM * em - axes_h
         ax = fig.add_axes((left / width, bottom / height, PANEL_W / width, axes_h / height))
         for y, policy in enumerate(order):
             if policy not in g.index:
@@ -244,7 +247,7 @@ def metric_figure(board: pd.DataFrame, metric: str, *, runs: int, quick: bool) -
         ax.grid(axis="x", color="0.9")
         ax.tick_params(axis="x", labelsize="small")
         ax.set_xlabel(f"{name}{' (%)' if scale != 1 else ''}", fontsize="small")
-    fig.suptitle("\n".join(lines), fontsize="medium", y=1.0 - 0.1 / height, va="top")
+    fig.suptitle("\n".join(lines), fontsize="medium", y=1.0 - 0.08 / height, va="top")
     return fig
 
 
