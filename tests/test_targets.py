@@ -1,4 +1,5 @@
 import numpy as np
+import pandas as pd
 import pytest
 
 from crnsim.scenario import Scenario
@@ -9,9 +10,11 @@ def history(seed=0, **kw):
     return simulate_targets(Scenario(**kw), np.random.default_rng(seed))
 
 
-def test_rows_follow_the_motion_law():
-    h = history(1, n_cpi=500)
-    sc = Scenario(n_cpi=500)
+@pytest.mark.parametrize("dt", [1.0, 2.0, 0.5])
+def test_rows_follow_the_motion_law(dt):
+    """Speeds are in m/s, a CPI lasts dt s: a target moves speed · dt per CPI."""
+    h = history(1, n_cpi=500, dt=dt)
+    sc = Scenario(n_cpi=500, dt=dt)
     tt = h.truth_table().sort_values(["target_id", "cpi"])
     for _, g in tt.groupby("target_id"):
         pos, vel = g[["x", "y"]].to_numpy(), g[["vx", "vy"]].to_numpy()
@@ -20,6 +23,8 @@ def test_rows_follow_the_motion_law():
         np.testing.assert_allclose(np.diff(pos, axis=0), vel[:-1] * sc.dt, atol=1e-9)
         speed = np.hypot(vel[:, 0], vel[:, 1])
         assert np.all((speed >= 1.0 - 1e-12) & (speed <= 5.0 + 1e-12))
+        step = np.hypot(*np.diff(pos, axis=0).T)  # metres per CPI
+        np.testing.assert_allclose(step, speed[:-1] * dt, rtol=1e-9)
 
 
 def test_births_are_in_the_region_and_ids_are_never_reused():
@@ -87,3 +92,48 @@ def test_lifetimes_are_geometric():
     life = h.retired[done] - h.born[done]  # scene steps taken, Geometric(p_r)
     n = done.sum()
     assert abs(life.mean() - 200.0) < 4 * 200.0 / np.sqrt(n)
+
+
+def test_a_target_is_not_live_in_the_cpi_it_retires():
+    """Retiring is part of a scene step: a target born in CPI b that retires at its first
+    step (CPI b + 1) is live in b only, which happens with probability p_r."""
+    h = history(3, n_cpi=4000, initial_scene="empty", retire_prob=0.5, birth_rate=0.5)
+    done = (h.born >= 0) & (h.born < 3990)
+    n_rows = h.n_rows[done]
+    assert n_rows.min() == 1
+    frac = (n_rows == 1).mean()
+    assert abs(frac - 0.5) < 5 * np.sqrt(0.25 / done.sum())
+    assert (h.retired[done] == h.last[done] + 1).all()
+    tt = h.truth_table()
+    dead = pd.DataFrame({"target_id": np.flatnonzero(done), "cpi": h.retired[done]})
+    assert dead.merge(tt, on=["target_id", "cpi"]).empty  # no row in its retirement CPI
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"n_cpi": 600},
+        {"n_cpi": 400, "dt": 2.0, "turn_prob": 0.05},
+        {"n_cpi": 500, "initial_scene": "empty", "retire_on_exit": True, "region_size": 300.0},
+        {"n_cpi": 300, "retire_prob": 0.2, "birth_rate": 0.8},
+    ],
+)
+def test_the_target_process_equals_a_literal_cpi_by_cpi_reference(kw):
+    """tests/literal_targets.py moves target objects CPI by CPI (sharing no code with
+    crnsim.targets, only the documented draws): the same live targets in every CPI, at the
+    same positions and velocities."""
+    from tests.literal_targets import literal_truth
+
+    sc = Scenario(**kw)
+    for seed in range(3):
+        want = literal_truth(sc, np.random.default_rng(seed))
+        tt = simulate_targets(sc, np.random.default_rng(seed)).truth_table()
+        got = {
+            (c, j): (x, y, vx, vy)
+            for c, j, x, y, vx, vy in tt[["cpi", "target_id", "x", "y", "vx", "vy"]].itertuples(
+                index=False
+            )
+        }
+        assert got.keys() == want.keys(), seed
+        diff = max(np.max(np.abs(np.subtract(got[k], want[k]))) for k in want)
+        assert diff <= 1e-9 * sc.region_size, (seed, diff)
