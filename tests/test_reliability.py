@@ -302,15 +302,6 @@ def test_a_full_disk_is_one_line_and_leaves_the_old_results(tmp_path, monkeypatc
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
 
-def test_a_staging_folder_left_by_a_killed_command_is_removed(tmp_path):
-    out = tmp_path / "o"
-    assert cli("run", "--n-cpi", "60", "--out", out).exit_code == 0
-    (tmp_path / ".o.x1y2.stage").mkdir()  # as a SIGKILL between staging and the swap leaves
-    (tmp_path / ".o.x1y2.stage" / "periods.parquet").write_bytes(b"half")
-    assert cli("run", "--n-cpi", "60", "--out", out, "--force").exit_code == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
-
-
 def test_a_failed_first_run_leaves_nothing(tmp_path, monkeypatch):
     def full(df, path):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))

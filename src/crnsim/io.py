@@ -1,135 +1,91 @@
-"""Reading inputs safely and writing results so that nothing is left half-written or mixed.
+"""Writing results so that nothing is left half-written, mixed, or deleted that is not ours.
 
-Inputs: :func:`read_regular_file` reads a config or sweep file only if it is a regular file of
-at most 1 MiB (never a FIFO or a device).
-
-Outputs: a *results folder* is one that crnsim wrote; its manifest ``.crnsim.json`` lists
-the files in it. :func:`results_folder` checks ``--out`` before any work (a folder, or one
-that can be created, writable, not under /proc, /sys or /dev; a folder of someone else's is
-refused, an earlier result needs ``--force`` or ``--resume``), locks it for the command
-(``.lock``, fcntl.flock: a second command on it is refused) and, through
-:meth:`ResultsFolder.staged`, writes the new results into a staging folder that replaces the
-old one in one step (a rename exchange), so readers see the old results or the new ones,
-never a mix. Only files crnsim wrote are ever deleted. Files follow the umask.
+The atomic writes and the reading of regular files are :mod:`crnsim.files` (their names are
+also importable from here). A *results folder* is one that crnsim wrote; its manifest
+``.crnsim.json`` lists the files in it. :func:`results_folder` checks ``--out`` before any
+work (a folder, or one that can be created, writable, not under /proc, /sys or /dev; a
+folder of someone else's is refused, an earlier result needs ``--force`` or ``--resume``),
+locks it for the command (``.lock``, fcntl.flock: a second command on it is refused) and,
+through :meth:`ResultsFolder.staged`, writes the new results into a staging folder that
+replaces the old one in one step (a rename exchange), so readers see the old results or the
+new ones, never a mix. Only files crnsim wrote are ever deleted, and only there: what crnsim
+owns, and how it tells, is :mod:`crnsim.ownership`. Files follow the umask.
 """
 
 from __future__ import annotations
 
-import ctypes
 import errno
-import fcntl
 import json
 import os
 import shutil
 import stat
+import sys
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
 from crnsim.errors import ConfigError
+from crnsim.files import (
+    MAX_CONFIG_BYTES,
+    current_umask,
+    os_reason,
+    read_regular_file,
+    write_atomic,
+    write_json,
+    write_parquet,
+)
+from crnsim.ownership import (
+    INSIDE_PREFIX,
+    LOCK,
+    MANIFEST,
+    MARKER,
+    STAGE_SUFFIX,
+    STORE,
+    changed_files,
+    check_manifest,
+    clear_store,
+    exchange,
+    fingerprint,
+    in_use,
+    lock_folder,
+    not_a_lock,
+    own_entries,
+    remove_listed,
+    remove_replaced,
+    remove_stale,
+    stage_prefix,
+    store_problem,
+    unchanged,
+    write_marker,
+)
 
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def write_atomic(path: Path, write: Callable[[Path], Any]) -> None:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``.
-
-    The file gets the mode the umask gives a new file (tempfile alone would make it 0600).
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())
-    finally:
-        os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_parquet(df: pd.DataFrame, path: Path) -> None:
-    """Write ``df`` to ``path`` as Parquet, atomically."""
-    write_atomic(path, lambda tmp: df.to_parquet(tmp, index=False))
-
-
-def write_json(obj: Any, path: Path) -> None:
-    """Write ``obj`` to ``path`` as indented JSON, atomically."""
-    write_atomic(path, lambda tmp: tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n"))
-
-
-#: Largest config or sweep file crnsim reads (bytes).
-MAX_CONFIG_BYTES = 2**20
-
-
-def os_reason(exc: OSError) -> str:
-    """The one-line reason of an OSError ('no such file or directory', ...)."""
-    text = exc.strerror or str(exc) or type(exc).__name__
-    return text[:1].lower() + text[1:]
-
-
-def read_regular_file(path: str | Path, max_bytes: int = MAX_CONFIG_BYTES) -> bytes:
-    """The bytes of ``path``, which must be a regular file of at most ``max_bytes``.
-
-    Opened with O_NONBLOCK (a FIFO neither blocks the open nor is read) and checked with
-    fstat before any read, so a device, a FIFO or a socket is refused, never read. Every
-    failure is a one-line :class:`ConfigError` naming the path and the reason.
-    """
-    p = Path(path)
-    try:
-        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot open: {os_reason(exc)}") from None
-    except ValueError as exc:  # an embedded NUL byte
-        raise ConfigError(f"{p!r}: not a valid path ({exc})") from None
-    try:
-        info = os.fstat(fd)
-        if stat.S_ISDIR(info.st_mode):
-            raise ConfigError(f"{p}: is a directory, not a file")
-        if not stat.S_ISREG(info.st_mode):
-            raise ConfigError(f"{p}: not a regular file (a device, FIFO or socket)")
-        if info.st_size > max_bytes:
-            raise ConfigError(f"{p}: too large ({info.st_size} bytes; at most {max_bytes})")
-        os.set_blocking(fd, True)
-        chunks, size = [], 0
-        while size <= max_bytes:
-            chunk = os.read(fd, max_bytes + 1 - size)
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        if size > max_bytes:
-            raise ConfigError(f"{p}: too large (more than {max_bytes} bytes)")
-        return b"".join(chunks)
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {os_reason(exc)}") from None
-    finally:
-        os.close(fd)
+__all__ = [
+    "MAX_CONFIG_BYTES",
+    "ResultsFolder",
+    "check_output",
+    "os_reason",
+    "read_manifest",
+    "read_regular_file",
+    "results_folder",
+    "write_atomic",
+    "write_json",
+    "write_parquet",
+]
 
 
 # --- results folders --------------------------------------------------------------------------
 
-#: The manifest of a results folder: who wrote it and which files it holds.
-MANIFEST = ".crnsim.json"
-#: The lock file of a results folder (held with fcntl.flock while a command writes).
-LOCK = ".lock"
-#: The task store of a sweep (crnsim.experiments.store).
-STORE = ".store"
 #: Folders no results ever go into.
 SYSTEM_ROOTS = (Path("/proc"), Path("/sys"), Path("/dev"))
 
 #: Folders held by this process: path -> lock fd (a second lock of one file would block).
 _HELD: dict[str, int] = {}
+
+
+def _note(message: str) -> None:
+    print(f"crnsim: note: {message}", file=sys.stderr, flush=True)
 
 
 def _writable(folder: Path) -> str | None:
@@ -145,17 +101,27 @@ def _writable(folder: Path) -> str | None:
 
 
 def read_manifest(out: Path) -> dict[str, Any] | None:
-    """The manifest of ``out``, None if it has none; ConfigError if it is damaged."""
+    """The manifest of ``out``, None if it has none; ConfigError if it is damaged.
+
+    Its entries must be plain names (:func:`crnsim.ownership.check_manifest`): a manifest
+    listing ``../file``, an absolute path or anything but a list of names is damaged.
+    """
     path = out / MANIFEST
     if not os.path.lexists(path):
         return None
     try:
         doc = json.loads(read_regular_file(path).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
         doc = None
-    if not isinstance(doc, dict) or not isinstance(doc.get("files"), list):
-        raise ConfigError(f"{path}: damaged manifest; move the folder away or delete it")
-    return doc
+    return check_manifest(doc, path)
+
+
+def mount_point(real: Path) -> bool:
+    """Whether the folder ``real`` is a mount point (its staging folder goes inside it)."""
+    try:
+        return os.path.ismount(real)
+    except OSError:
+        return False
 
 
 def check_output(out: str | Path, *, force: bool = False, resume: bool = False) -> Path:
@@ -163,7 +129,8 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
 
     ``out`` must be a folder crnsim wrote (or an empty one), or not exist under a writable
     folder. A folder holding results needs ``force`` (replace them) or ``resume`` (continue
-    them); a folder holding anything crnsim did not write is refused in every case.
+    them); a folder holding anything crnsim did not write is refused in every case, and so
+    is one whose listed files changed since crnsim wrote them (they would be replaced).
     """
     try:
         p = Path(out)
@@ -187,16 +154,20 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
             return p
         if not real.is_dir():
             raise ConfigError(f"{name}: exists and is not a folder")
-        for folder in (real, real.parent):
+        # A mount point is staged inside itself: its parent need not be writable.
+        for folder in (real,) if mount_point(real) else (real, real.parent):
             why = _writable(folder)
             if why:
                 raise ConfigError(f"{name}: cannot write in {folder}: {why}")
-        entries = set(os.listdir(real)) - {LOCK}
-        if real not in map(Path, _HELD) and _in_use(real):
+        if os.path.lexists(real / LOCK) and not stat.S_ISREG(os.lstat(real / LOCK).st_mode):
+            raise ConfigError(not_a_lock(p))
+        entries = set(os.listdir(real)) - own_entries(real)
+        if str(real) not in _HELD and in_use(real / LOCK):
             raise ConfigError(
                 f"{name}: in use by another crnsim command; wait for it to finish or "
                 "choose another --out"
             )
+        why = store_problem(real / STORE) if STORE in entries else None
     except OSError as exc:
         raise ConfigError(f"{name}: {os_reason(exc)}") from None
     if not entries:
@@ -215,6 +186,8 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
             f"{name}: holds {sorted(foreign)[0]!r}, which crnsim did not write; move it away "
             "or choose another --out"
         )
+    if why:
+        raise ConfigError(f"{name}: {why}")
     if resume and not force and STORE not in entries:
         raise ConfigError(
             f"{name}: holds results that --resume cannot continue (no task store); --force "
@@ -225,28 +198,50 @@ def check_output(out: str | Path, *, force: bool = False, resume: bool = False) 
         raise ConfigError(
             f"{name}: holds the results of an earlier command; {more}--force replaces them whole"
         )
+    changed = changed_files(real, manifest)
+    if changed:
+        raise ConfigError(
+            f"{name}: holds {changed[0]!r}, which is not the file crnsim wrote there (changed "
+            "or replaced since); move it away or choose another --out"
+        )
     return p
 
 
-def _exchange(a: Path, b: Path) -> None:
-    """Swap the folders ``a`` and ``b`` in one step (renameat2 RENAME_EXCHANGE on Linux)."""
+def _make_stage(out: Path) -> tuple[Path, int, bool]:
+    """A new staging folder of ``out``, its marker's locked fd, and whether it is inside.
+
+    Beside ``out`` (so that one rename exchange puts it in place), with a hard link of the
+    lock (the same inode: the lock stays held after the exchange). If ``out`` is on another
+    mount than its parent (the link fails with EXDEV, or ``out`` is a mount point), inside it.
+    """
+    if not mount_point(out):
+        stage = Path(tempfile.mkdtemp(prefix=stage_prefix(out.name), suffix=STAGE_SUFFIX,
+                                      dir=out.parent))  # fmt: skip
+        fd = -1
+        try:
+            fd = write_marker(stage, out, "new")
+            if os.path.lexists(out / LOCK):
+                os.link(out / LOCK, stage / LOCK)
+            os.chmod(stage, 0o777 & ~current_umask())
+            return stage, fd, False
+        except OSError as exc:
+            shutil.rmtree(stage, ignore_errors=True)
+            if fd >= 0:
+                os.close(fd)
+            if exc.errno != errno.EXDEV:
+                raise
+    stage = Path(tempfile.mkdtemp(prefix=INSIDE_PREFIX, suffix=STAGE_SUFFIX, dir=out))
     try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        fn = libc.renameat2
-    except (OSError, AttributeError):
-        fn = None
-    if fn is not None:
-        at_fdcwd, rename_exchange = -100, 2
-        if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
-            return
-        err = ctypes.get_errno()
-        if err not in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):
-            raise OSError(err, os.strerror(err), str(b))
-    # No atomic exchange here: two renames (a reader may find ``b`` missing for an instant).
-    aside = b.with_name(f".{b.name}.{os.getpid()}.old")
-    os.rename(b, aside)
-    os.rename(a, b)
-    os.rename(aside, a)
+        fd = write_marker(stage, out, "new")
+        os.chmod(stage, 0o777 & ~current_umask())
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    return stage, fd, True
+
+
+def _empty_manifest() -> dict[str, Any]:
+    return {"written_by": "crnsim", "version": _version(), "files": [], "written": {}}
 
 
 class ResultsFolder:
@@ -255,8 +250,10 @@ class ResultsFolder:
     def __init__(self, path: Path, manifest: dict[str, Any] | None, keep_store: bool) -> None:
         self.path = path
         self.keep_store = keep_store
-        self.old_files: list[str] = list(manifest["files"]) if manifest else []
+        self.old: dict[str, Any] = manifest or _empty_manifest()
         self._stage: Path | None = None
+        self._marker = -1
+        self._inside = False
 
     @property
     def store(self) -> Path:
@@ -266,56 +263,108 @@ class ResultsFolder:
     def stage(self) -> Path:
         """The staging folder of the new results (created on first call); see :meth:`staged`."""
         if self._stage is None:
-            out = self.path
             try:
-                stage = tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".stage", dir=out.parent)
-                os.chmod(stage, 0o777 & ~_umask())
+                self._stage, self._marker, self._inside = _make_stage(self.path)
             except OSError as exc:
                 raise ConfigError(
-                    f"--out {out}: cannot write the results: {os_reason(exc)}"
+                    f"--out {self.path}: cannot write the results: {os_reason(exc)}"
                 ) from None
-            self._stage = Path(stage)
         return self._stage
+
+    def _release(self) -> None:
+        if self._marker >= 0:
+            os.close(self._marker)
+        self._stage, self._marker = None, -1
 
     def abort(self) -> None:
         """Remove the staging folder; the folder keeps its old results."""
         if self._stage is not None:
             shutil.rmtree(self._stage, ignore_errors=True)
-            self._stage = None
+            self._release()
 
     def commit(self) -> None:
-        """Put the staged results in place of the old ones, in one step (a rename exchange).
+        """Put the staged results in place of the old ones (a rename exchange: one step).
 
-        The old results (files crnsim wrote, from the old manifest) are deleted after the
-        exchange; the task store moves into the new folder. An OSError (a full disk, ...)
-        becomes a one-line ConfigError and leaves the old results as they were.
+        The old results (files crnsim wrote, from the old manifest, still as it wrote them)
+        are deleted after the exchange; the task store moves into the new folder. An OSError
+        (a full disk, ...) becomes a one-line ConfigError and leaves the old results as
+        they were. The manifest records a fingerprint of each new file.
         """
         if self._stage is None:
             return
-        out, stage, old = self.path, self._stage, list(self.old_files)
-        swapped = False
+        out, stage = self.path, self._stage
         try:
-            files = sorted(os.listdir(stage))
-            doc = {"written_by": "crnsim", "version": _version(), "files": files}
-            write_json(doc, stage / MANIFEST)
-            if (out / LOCK).exists():
-                os.link(out / LOCK, stage / LOCK)  # the same inode: the lock stays held
-            _exchange(stage, out)
-            swapped = True  # ``stage`` now holds the old folder
-            if self.keep_store and (stage / STORE).exists():
-                os.replace(stage / STORE, out / STORE)
-            self.old_files = files
+            files = sorted(set(os.listdir(stage)) - {MARKER, LOCK, MANIFEST})
+            doc = {
+                **_empty_manifest(),
+                "files": files,
+                "written": {n: fingerprint(stage / n) for n in files},
+            }
+            kept = self._commit_inside(doc) if self._inside else self._commit_exchange(doc)
+            self.old = doc
         except OSError as exc:
             raise ConfigError(f"--out {out}: cannot write the results: {os_reason(exc)}") from None
         finally:
-            if not swapped:
-                self.abort()
-            else:  # delete what crnsim wrote there, and the folder if nothing else is left
-                for name in {*old, MANIFEST, LOCK, STORE}:  # a store not kept is crnsim's
-                    _remove_written(stage / name)
+            self.abort()  # a stage not put in place (after a commit, nothing is left)
+        for name in kept:
+            _note(f"kept {name}: crnsim did not write it, or it changed since; move it away")
+
+    def _commit_exchange(self, doc: dict[str, Any]) -> list[str]:
+        out, stage = self.path, self._stage
+        assert stage is not None
+        write_json(doc, stage / MANIFEST)
+        old_marker = write_marker(out, out, "old")  # swapped out with the old results
+        try:
+            exchange(stage, out)
+        except BaseException:
+            os.close(old_marker)
+            with suppress(OSError):
+                os.unlink(out / MARKER)
+            raise
+        # ``stage`` now holds the old results, ``out`` the new ones: nothing left to abort.
+        self._release()
+        try:
+            with suppress(OSError):
+                os.unlink(out / MARKER)  # the new results' marker, that of the stage
+            if self.keep_store and stat.S_ISDIR(_lstat_mode(stage / STORE)):
                 with suppress(OSError):
-                    os.rmdir(stage)
-                self._stage = None
+                    os.replace(stage / STORE, out / STORE)
+            kept = remove_replaced(stage, self.old)
+        finally:
+            os.close(old_marker)
+        return [str(stage / name) for name in kept]
+
+    def _commit_inside(self, doc: dict[str, Any]) -> list[str]:
+        """Move the new files into ``out`` one by one (``out`` is a mount point)."""
+        out, stage, old = self.path, self._stage, self.old
+        assert stage is not None
+        written = old.get("written", {})
+        clash = [
+            n
+            for n in doc["files"]
+            if os.path.lexists(out / n)
+            and (n not in old["files"] or not unchanged(out / n, written.get(n)))
+        ]
+        if clash:
+            raise ConfigError(
+                f"--out {out}: holds {clash[0]!r}, which is not the file crnsim wrote there "
+                "(changed or replaced since); move it away and run again"
+            )
+        both = {
+            **doc,
+            "files": sorted({*old["files"], *doc["files"]}),
+            "written": {**written, **doc["written"]},
+        }
+        write_json(both, stage / MANIFEST)  # until the moves are done, both sets are ours
+        os.replace(stage / MANIFEST, out / MANIFEST)
+        for name in doc["files"]:
+            os.replace(stage / name, out / name)
+        kept = remove_listed(out, old, set(old["files"]) - set(doc["files"]))
+        if not self.keep_store:
+            kept += clear_store(out / STORE)
+        write_json(doc, stage / MANIFEST)  # files kept are no longer crnsim's
+        os.replace(stage / MANIFEST, out / MANIFEST)
+        return [str(out / name) for name in kept]
 
     @contextmanager
     def staged(self) -> Iterator[Path]:
@@ -334,6 +383,13 @@ class ResultsFolder:
         self.commit()
 
 
+def _lstat_mode(path: Path) -> int:
+    try:
+        return os.lstat(path).st_mode
+    except OSError:
+        return 0
+
+
 #: Errors of writing that are the machine's state, not a bug: a full disk, a quota, ...
 WRITE_ERRNOS = frozenset(
     {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO, errno.EFBIG}
@@ -345,14 +401,6 @@ def write_error(out: Path, exc: OSError) -> BaseException:
     if exc.errno in WRITE_ERRNOS:
         return ConfigError(f"--out {out}: cannot write the results: {os_reason(exc)}")
     return exc
-
-
-def _remove_written(path: Path) -> None:
-    """Remove a file or folder crnsim wrote (a figure, a table, the manifest)."""
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        path.unlink(missing_ok=True)
 
 
 def _version() -> str:
@@ -368,11 +416,13 @@ def results_folder(
     """Check ``out`` (:func:`check_output`), lock it, and yield it as a ResultsFolder.
 
     With ``keep_store`` (sweeps) the task store moves into the new results; without it
-    (``crnsim run``) a store of an earlier sweep goes with the old results.
+    (``crnsim run``) a store of an earlier sweep goes with the old results (crnsim's files
+    in it only).
 
     A second command on the same folder, while this one holds it, is a one-line
     ConfigError. A folder created here and left without results (the command failed) is
-    removed again.
+    removed again. Staging folders that a killed command left for this folder are removed
+    (:func:`crnsim.ownership.remove_stale`).
     """
     path = check_output(out, force=force, resume=resume)
     real = os.path.realpath(path)
@@ -381,20 +431,23 @@ def results_folder(
     created = not os.path.lexists(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd = _lock(path)
+        fd = lock_folder(path)
     except OSError as exc:
         raise ConfigError(f"--out {path}: {os_reason(exc)}") from None
     _HELD[real] = fd
     ok = fresh = False
     try:
-        for stale in Path(real).parent.glob(f".{Path(real).name}.*.stage"):
-            shutil.rmtree(stale, ignore_errors=True)  # left by a killed command on this folder
+        try:
+            notes = remove_stale(Path(real))  # left by a killed command on this folder
+        except OSError as exc:
+            raise ConfigError(f"--out {path}: {os_reason(exc)}") from None
+        for line in notes:
+            _note(line)
         manifest = read_manifest(path)
         fresh = manifest is None
         check_output(path, force=force, resume=resume)  # again, now that it is ours
         if manifest is None:
-            doc = {"written_by": "crnsim", "version": _version(), "files": []}
-            write_json(doc, path / MANIFEST)
+            write_json(_empty_manifest(), path / MANIFEST)
         folder = ResultsFolder(
             Path(real), manifest, keep_store
         )  # a symlink to a folder: its target
@@ -411,27 +464,16 @@ def results_folder(
     finally:
         del _HELD[real]
         if not ok and fresh and _holds_nothing(path):  # nothing of ours to keep
-            for name in (STORE, MANIFEST, LOCK):
-                _remove_written(path / name)
+            # Best effort: a permission changed meanwhile must not hide the error raised.
+            with suppress(OSError):
+                clear_store(path / STORE)
+            for name in (MANIFEST, LOCK):
+                with suppress(OSError):
+                    (path / name).unlink(missing_ok=True)
             if created:
                 with suppress(OSError):
                     os.rmdir(path)
         os.close(fd)
-
-
-def _in_use(path: Path) -> bool:
-    """Whether another process holds the lock of ``path``."""
-    try:
-        fd = os.open(path / LOCK, os.O_RDONLY | os.O_CLOEXEC)
-    except FileNotFoundError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)  # closing releases a lock taken here
-    return False
 
 
 def _holds_nothing(path: Path) -> bool:
@@ -442,24 +484,3 @@ def _holds_nothing(path: Path) -> bool:
     except OSError:
         return False
     return entries <= {STORE} and store <= {"grid.json"}
-
-
-def _lock(path: Path) -> int:
-    """An exclusive flock on ``path/.lock``; ConfigError if another process holds it."""
-    while True:
-        fd = os.open(path / LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise ConfigError(
-                f"--out {path}: in use by another crnsim command; wait for it to finish or "
-                "choose another --out"
-            ) from None
-        try:
-            same = os.stat(path / LOCK).st_ino == os.fstat(fd).st_ino
-        except FileNotFoundError:
-            same = False
-        if same:
-            return fd
-        os.close(fd)  # the lock file was replaced while we waited: lock the new one

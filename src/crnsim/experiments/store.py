@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 from pathlib import Path
 from typing import Any
 
@@ -29,13 +28,13 @@ from crnsim.errors import ConfigError
 from crnsim.experiments.grid import METRICS, SERIES, Task
 from crnsim.experiments.pool import note
 from crnsim.io import os_reason, read_regular_file, write_atomic
+from crnsim.ownership import STORE_FILE
+from crnsim.ownership import TASK_FILE as _TASK_FILE
+from crnsim.ownership import TMP_FILE as _TMP_FILE
 
 #: Metadata key of a task file.
 META_KEY = b"crnsim.task"
 
-#: Names of the files a store holds (anything else is not crnsim's and is never deleted).
-_TASK_FILE = re.compile(r"g\d{3,}-r\d{6,}\.parquet")
-_TMP_FILE = re.compile(r"\..+\.tmp")
 #: Largest task file read (a task's table is a few rows per member).
 MAX_TASK_BYTES = 2**30
 
@@ -109,7 +108,7 @@ class Store:
     def clear(self) -> None:
         """Delete the stored tasks (crnsim's files only) to start over."""
         for name in os.listdir(self.dir):
-            if _TASK_FILE.fullmatch(name) or _TMP_FILE.fullmatch(name) or name == "grid.json":
+            if STORE_FILE.fullmatch(name) and (self.dir / name).is_file():
                 (self.dir / name).unlink(missing_ok=True)
 
     def path(self, task: Task) -> Path:
