@@ -130,6 +130,7 @@ def run_blocks(
     n_workers: int,
     block_seconds: float = BLOCK_SECONDS,
     block_tasks: int | None = None,
+    watch: Any = None,
 ) -> None:
     """Run ``tasks`` on ``pool`` in blocks; call ``finished(task, table)`` as blocks finish.
 
@@ -140,12 +141,17 @@ def run_blocks(
     is fine: give its length as ``n_tasks``) as one comes back. ``finished`` is called in
     this process, in completion order.
     On an error or an interrupt, blocks not yet started are cancelled.
+
+    ``watch`` (a :class:`crnsim.experiments.pool.StallWatch` of ``pool``) sends the blocks
+    and is asked every WATCH_SECONDS to find stalled workers; it is told each block's
+    expected duration once the first timed block is back.
     """
     source = iter(tasks)
     left = len(tasks) if n_tasks is None else n_tasks  # type: ignore[arg-type]
     pending: dict[Future[Any], tuple[Task, ...]] = {}
     timed: set[Future[Any]] = set()
     size = block_tasks
+    task_seconds: float | None = None
 
     def send(n: int, *, probe: bool = False) -> bool:
         nonlocal left
@@ -153,7 +159,12 @@ def run_blocks(
         if not block:
             return False
         left -= len(block)
-        fut = pool.submit(_timed_block if probe else run_block, block)
+        fn = _timed_block if probe else run_block
+        if watch is None:
+            fut = pool.submit(fn, block)
+        else:
+            expected = None if task_seconds is None else task_seconds * len(block)
+            fut = watch.submit(fn, block, expected)
         pending[fut] = block
         if probe:
             timed.add(fut)
@@ -169,11 +180,15 @@ def run_blocks(
                 send(PROBE_TASKS, probe=True)
         top_up()
         while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            timeout = None if watch is None else watch.every
+            done, _ = wait(pending, timeout=timeout, return_when=FIRST_COMPLETED)
+            if watch is not None:
+                watch.check()
             for fut in done:
                 block = pending.pop(fut)
                 if fut in timed:
                     tables, seconds = fut.result()
+                    task_seconds = seconds[-1] if task_seconds is None else task_seconds
                     if size is None:
                         size = block_size(
                             seconds[-1],
