@@ -13,7 +13,6 @@ writers; the figure is built with the object API, never pyplot.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +25,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from crnsim.errors import ConfigError
+from crnsim.files import check_new_file, new_file, os_reason
 from crnsim.linestyles import BY_AXIS
 from crnsim.scenario import Scenario
 
@@ -207,6 +207,7 @@ def animate(
     fps: int = 8,
     max_frames: int | None = None,
     dpi: int = 90,
+    force: bool = False,
 ) -> Path:
     """Simulate one traced run and write its animation to ``path`` (``.gif`` or ``.mp4``).
 
@@ -222,11 +223,17 @@ def animate(
         Only the first update periods (default: all).
     dpi
         Resolution of the frames.
+    force
+        Replace an existing file at ``path`` (without it, an existing file is refused).
+        The file appears whole or not at all: it is written unnamed and named when done, so
+        a failed, interrupted or killed run leaves nothing behind (Linux).
 
     Raises
     ------
     ConfigError
-        For another suffix, an MP4 without ffmpeg, or ``fps`` < 1; checked before the run.
+        For another suffix, an MP4 without ffmpeg, ``fps`` or ``max_frames`` < 1, or a
+        path that cannot be written (a folder, an existing file without ``force``, a
+        read-only folder); checked before the run.
     """
     from crnsim.simulation import simulate
 
@@ -239,20 +246,37 @@ def animate(
     check_frames(max_frames)
     if suffix == ".mp4" and not FFMpegWriter.isAvailable():
         raise ConfigError("animate: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
+    check_new_file(out, force=force, what="animate:")
     result = simulate(scenario or Scenario(), policy, seed=seed, trace=True)
+    if not len(result.periods):
+        raise ConfigError(
+            "animate: the run has no update period to draw; raise n_cpi or update_prob"
+        )
     _, anim = animation_figure(result, max_frames=max_frames)
-    writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    # The writers pick the format from the name, so the temporary file keeps the suffix.
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=f".tmp{suffix}", dir=out.parent)
-    os.close(fd)
+    # The file is written unnamed, so the format is given, not taken from its name.
+    writer = (
+        _GifWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps, extra_args=["-f", "mp4"])
+    )
     try:
-        anim.save(tmp, writer=writer, dpi=dpi)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)  # the user's umask, as every other output
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with new_file(out, replace=force) as target:
+            anim.save(target, writer=writer, dpi=dpi)
+    except FileExistsError:
+        raise ConfigError(f"animate: {out}: appeared during the run; --force replaces it") from None
+    except OSError as exc:
+        raise ConfigError(f"animate: {out}: cannot write: {os_reason(exc)}") from None
     return out
+
+
+class _GifWriter(PillowWriter):
+    """matplotlib's Pillow writer, writing a GIF whatever the file's name."""
+
+    def finish(self) -> None:
+        frames: list[Any] = getattr(self, "_frames")  # noqa: B009 - set by setup()
+        frames[0].save(
+            self.outfile,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=int(1000 / self.fps),
+            loop=0,
+        )

@@ -432,6 +432,7 @@ def animate(
     frames: Annotated[
         int | None, typer.Option(help="Only the first N update periods (default: all).")
     ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing FILE.")] = False,
 ) -> None:
     """Animate one run: targets and their true paths, FC track ages and errors, and which
     nodes are polled in each update period (and which were available)."""
@@ -442,7 +443,7 @@ def animate(
         check_frames(frames)
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(policy, method=method)
-        path = write_animation(file, sc, pol, seed=seed, fps=fps, max_frames=frames)
+        path = write_animation(file, sc, pol, seed=seed, fps=fps, max_frames=frames, force=force)
     except ConfigError as exc:
         fail(str(exc))
     console.print(f"wrote {path}")

@@ -2,17 +2,21 @@
 
 :func:`write_atomic` writes a file through a temporary file beside it and a rename, so a
 reader never sees it half-written; :func:`read_regular_file` reads a config or sweep file only
-if it is a regular file of at most 1 MiB (never a FIFO or a device). Below everything that
+if it is a regular file of at most 1 MiB (never a FIFO or a device); :func:`check_new_file`
+checks a single output file (an animation) before any work, and :func:`new_file` writes it
+so that nothing of it is left behind if the writing fails or is killed. Below everything that
 writes results (:mod:`crnsim.io`, the figures, the reports).
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -101,5 +105,101 @@ def read_regular_file(path: str | Path, max_bytes: int = MAX_CONFIG_BYTES) -> by
         return b"".join(chunks)
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {os_reason(exc)}") from None
+    finally:
+        os.close(fd)
+
+
+#: Folders no output ever goes into.
+SYSTEM_ROOTS = (Path("/proc"), Path("/sys"), Path("/dev"))
+
+
+def check_new_file(path: Path, *, force: bool, what: str) -> None:
+    """A one-line ConfigError unless a new file can be written at ``path``, named ``what``.
+
+    Checked before any work: ``path`` is not a folder, not under /proc, /sys or /dev; an
+    existing entry is replaced only with ``force``, and only if it is a regular file or a
+    link (a FIFO or a device never is); the nearest existing folder above it is writable.
+    """
+    name = f"{what} {path}"
+    try:
+        real = Path(os.path.realpath(path))
+        for root in SYSTEM_ROOTS:
+            if real == root or root in real.parents:
+                raise ConfigError(f"{name}: under {root}, a system folder; choose another file")
+        if os.path.isdir(path):
+            raise ConfigError(f"{name}: is a folder; give a file name")
+        if os.path.lexists(path):
+            mode = os.lstat(path).st_mode
+            if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):
+                raise ConfigError(f"{name}: exists and is not a regular file; remove it")
+            if not force:
+                raise ConfigError(f"{name}: exists; --force replaces it")
+        probe = real.parent
+        while not os.path.lexists(probe):
+            probe = probe.parent
+        if not probe.is_dir():
+            raise ConfigError(f"{name}: cannot be created, {probe} is not a folder")
+        if os.statvfs(probe).f_flag & os.ST_RDONLY:
+            raise ConfigError(f"{name}: cannot be created in {probe}: read-only file system")
+        if not os.access(probe, os.W_OK | os.X_OK):
+            raise ConfigError(f"{name}: cannot be created in {probe}: permission denied")
+    except ConfigError:
+        raise
+    except OSError as exc:
+        raise ConfigError(f"{name}: {os_reason(exc)}") from None
+    except ValueError as exc:  # an embedded NUL byte
+        raise ConfigError(f"{what} {str(path)!r}: not a valid path ({exc})") from None
+
+
+@contextmanager
+def new_file(path: Path, *, replace: bool) -> Iterator[str]:
+    """A path to write the file ``path`` through; it appears at ``path`` in one step when the
+    block ends, and nothing is left when the block fails, is interrupted or is killed.
+
+    On Linux the path is that of an unnamed file (O_TMPFILE, reached as /proc/PID/fd/N, by
+    this process or a program it starts), given its name only when it is whole: without
+    ``replace`` it is linked at ``path`` (FileExistsError if something appeared there since);
+    with it, linked beside and renamed over ``path``. Where there are no unnamed files, a
+    temporary file beside ``path``, removed on failure (a SIGKILL leaves it).
+    """
+    folder = path.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(folder, os.O_TMPFILE | os.O_RDWR | os.O_CLOEXEC, 0o666)  # umask applies
+    except (AttributeError, OSError):
+        fd = -1
+    if fd < 0:
+        tfd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                                    dir=folder)  # fmt: skip
+        try:
+            os.fchmod(tfd, 0o666 & ~current_umask())
+        finally:
+            os.close(tfd)
+        try:
+            yield tmp
+            if not replace and os.path.lexists(path):
+                raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(path))
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        return
+    try:
+        unnamed = f"/proc/{os.getpid()}/fd/{fd}"
+        yield unnamed
+        # linkat(AT_SYMLINK_FOLLOW) names the file (os.link uses it only with a dir_fd).
+        dir_fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+        try:
+            if not replace:
+                os.link(unnamed, path.name, dst_dir_fd=dir_fd, follow_symlinks=True)
+                return
+            tmp = f".{path.name}.{os.getpid()}.{fd}.tmp"
+            os.link(unnamed, tmp, dst_dir_fd=dir_fd, follow_symlinks=True)
+            try:
+                os.replace(tmp, path.name, src_dir_fd=dir_fd, dst_dir_fd=dir_fd)
+            except BaseException:
+                os.unlink(tmp, dir_fd=dir_fd)
+                raise
+        finally:
+            os.close(dir_fd)
     finally:
         os.close(fd)
