@@ -29,6 +29,7 @@ from typing import Any
 from crnsim.errors import ConfigError
 from crnsim.files import (
     MAX_CONFIG_BYTES,
+    SYSTEM_ROOTS,
     current_umask,
     os_reason,
     read_regular_file,
@@ -76,9 +77,6 @@ __all__ = [
 
 
 # --- results folders --------------------------------------------------------------------------
-
-#: Folders no results ever go into.
-SYSTEM_ROOTS = (Path("/proc"), Path("/sys"), Path("/dev"))
 
 #: Folders held by this process: path -> lock fd (a second lock of one file would block).
 _HELD: dict[str, int] = {}
