@@ -246,7 +246,7 @@ def test_a_task_path_that_is_a_folder_is_one_line(tmp_path):
     task.mkdir()
     (task / "x").write_text("mine")
     for extra in ("--resume", "--force"):
-        refused(cli("sweep", sweep, "--out", out, extra), task.name, "not a file")
+        refused(cli("sweep", sweep, "--out", out, extra), task.name, "not a task file")
     assert (task / "x").read_text() == "mine"
 
 

@@ -201,7 +201,7 @@ def store_problem(store: Path) -> str | None:
         if not STORE_FILE.fullmatch(name):
             return f"holds {STORE}/{name}, which crnsim did not write; move it away"
         if not stat.S_ISREG(os.lstat(store / name).st_mode):
-            return f"{STORE}/{name} is not a file crnsim wrote (a folder or a link); remove it"
+            return f"{STORE}/{name} is not a task file crnsim wrote (a folder or a link); remove it"
     return None
 
 
