@@ -337,3 +337,24 @@ def test_check_output_never_raises_but_one_line(tmp_path):
     (out / ".crnsim.json").write_text('{"files": [], "written": {"x": 1}}')
     with pytest.raises(ConfigError, match="damaged manifest"):
         check_output(out, force=True)
+
+
+def test_a_second_ctrl_c_does_not_cut_the_cleanup_short(tmp_path, monkeypatch):
+    """Ctrl-C twice: the second lands while a failed command removes its new folder. The
+    cleanup finishes (nothing left, not even .lock), then the interrupt goes on."""
+    import signal
+
+    import crnsim.io as crn_io
+
+    holds_nothing = crn_io._holds_nothing
+
+    def interrupted_again(path):
+        os.kill(os.getpid(), signal.SIGINT)  # held back until the cleanup is done
+        return holds_nothing(path)
+
+    monkeypatch.setattr(crn_io, "_holds_nothing", interrupted_again)
+    out = tmp_path / "new"
+    with pytest.raises(KeyboardInterrupt):
+        with crn_io.results_folder(out, keep_store=False):
+            raise KeyboardInterrupt  # the first Ctrl-C, mid-run
+    assert not out.exists()

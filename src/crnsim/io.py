@@ -18,9 +18,11 @@ import errno
 import json
 import os
 import shutil
+import signal
 import stat
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -461,17 +463,52 @@ def results_folder(
         ok = True
     finally:
         del _HELD[real]
-        if not ok and fresh and _holds_nothing(path):  # nothing of ours to keep
-            # Best effort: a permission changed meanwhile must not hide the error raised.
-            with suppress(OSError):
-                clear_store(path / STORE)
-            for name in (MANIFEST, LOCK):
-                with suppress(OSError):
-                    (path / name).unlink(missing_ok=True)
-            if created:
-                with suppress(OSError):
-                    os.rmdir(path)
+        with _signals_held():  # a second Ctrl-C must not cut the cleanup short
+            _clean_up(path, ok=ok, fresh=fresh, created=created)
         os.close(fd)
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back until the block ends, then delivered to the handlers
+    they had (main thread only; a signal mask would not do: any other thread of the
+    process may take the signal for the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        got.append(signum)
+
+    before = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(sig)
+        if handler is not None:  # None: set outside Python, cannot be put back
+            before[sig] = signal.signal(sig, hold)
+    try:
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(got):
+            signal.raise_signal(sig)
+
+
+def _clean_up(path: Path, *, ok: bool, fresh: bool, created: bool) -> None:
+    """After a failed command: a folder that holds nothing of ours loses our files, and is
+    removed if this command created it."""
+    if ok or not fresh or not _holds_nothing(path):  # results, or files of ours to keep
+        return
+    # Best effort: a permission changed meanwhile must not hide the error raised.
+    with suppress(OSError):
+        clear_store(path / STORE)
+    for name in (MANIFEST, LOCK):
+        with suppress(OSError):
+            (path / name).unlink(missing_ok=True)
+    if created:
+        with suppress(OSError):
+            os.rmdir(path)
 
 
 def _holds_nothing(path: Path) -> bool:
