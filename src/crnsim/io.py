@@ -481,7 +481,7 @@ def _signals_held() -> Iterator[None]:
     def hold(signum: int, frame: Any) -> None:
         got.append(signum)
 
-    before = {}
+    before: dict[int, Any] = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         handler = signal.getsignal(sig)
         if handler is not None:  # None: set outside Python, cannot be put back
@@ -489,10 +489,10 @@ def _signals_held() -> Iterator[None]:
     try:
         yield
     finally:
-        for sig, handler in before.items():
-            signal.signal(sig, handler)
-        for sig in dict.fromkeys(got):
-            signal.raise_signal(sig)
+        for number, handler in before.items():
+            signal.signal(number, handler)
+        for number in dict.fromkeys(got):
+            signal.raise_signal(number)
 
 
 def _clean_up(path: Path, *, ok: bool, fresh: bool, created: bool) -> None:
