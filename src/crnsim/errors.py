@@ -44,9 +44,12 @@ class UserCodeError(RuntimeError):
         self.owner, self.method, self.period = owner, method, period
 
 
-class PolicyError(UserCodeError):
-    """A selection policy's code raised, or its ``select`` broke its contract (returned
-    what is not C distinct nodes of the network): a :class:`UserCodeError` of a policy.
+class PolicyError(UserCodeError, AssertionError):
+    """A selection policy's code raised, or it broke its contract (``select`` returned what
+    is not C distinct nodes of the network; :func:`crnsim.policies.check_policy` found a
+    violation): a :class:`UserCodeError` of a policy. One class, also
+    ``crnsim.policies.PolicyError``; an ``AssertionError`` too, so that test runners report
+    a failed ``check_policy`` as a failed check.
 
     >>> import crnsim
     >>> class Broken:

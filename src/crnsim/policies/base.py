@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, PolicyError
 from crnsim.policies.registry import format_value, registered_name
 
 if TYPE_CHECKING:
@@ -196,14 +196,6 @@ def random_view(
 
 #: The methods the engine calls on a policy; ``select`` is the only required one.
 HOOKS = ("select", "reset", "observe")
-
-
-class PolicyError(AssertionError):
-    """A policy does not conform to the protocol (raised by :func:`check_policy`).
-
-    Raised explicitly, never by an ``assert`` statement, so checks run under ``python -O``
-    too; an ``AssertionError`` so that test runners report it as a failed check.
-    """
 
 
 class BasePolicy(abc.ABC):
