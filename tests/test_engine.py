@@ -123,10 +123,26 @@ def test_a_bad_selection_is_named(answer, needle):
         crnsim.simulate(crnsim.Scenario(n_cpi=50, capacity=2), Bad(answer), seed=0)
 
 
-def test_engine_names():
-    crnsim.simulate(crnsim.Scenario(n_cpi=20), engine="numpy")
+def test_engine_names_are_deprecated():
+    import warnings
+
+    with pytest.warns(DeprecationWarning, match="engine is deprecated") as caught:
+        crnsim.simulate(crnsim.Scenario(n_cpi=20), engine="numpy")
+    assert caught[0].filename == __file__  # it names the caller's line
     with pytest.raises(ConfigError, match="fortran"):
         crnsim.simulate(crnsim.Scenario(n_cpi=20), engine="fortran")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no engine given: no warning
+        crnsim.simulate(crnsim.Scenario(n_cpi=20))
+
+
+def test_names_that_moved_warn_and_still_work():
+    import crnsim.node_history
+    import crnsim.nodes
+
+    with pytest.warns(DeprecationWarning, match="moved to crnsim.node_history.join_blocks"):
+        moved = crnsim.nodes.join_blocks
+    assert moved is crnsim.node_history.join_blocks
 
 
 def test_the_record_grows_as_needed_with_the_same_results(monkeypatch):

@@ -140,3 +140,61 @@ def test_real_report_in_a_browser(tiny, tmp_path):
     res = render(out / "report.html", 1000, tmp_path)
     assert res["images"] == 6 and res["broken"] == []
     assert res["scroll"] <= res["viewport"] and res["wide"] == [], res
+
+
+def test_the_paper_setting_is_unchanged_by_the_options():
+    from crnsim.paper.reproduce import PAPER_CAPACITIES, PAPER_POLICIES, paper_grid
+    from crnsim.paper.setting import capacities, changes_from_paper
+    from crnsim.scenario import Scenario
+
+    assert capacities(15) == PAPER_CAPACITIES == (15, 10, 5, 2)
+    grid = paper_grid(Scenario(), 3, 0)
+    swept = [(i, "aoi") for i in range(4)]
+    assert grid.combos() == [*swept, (2, "ucb"), (2, "random")]
+    assert grid.policies == list(PAPER_POLICIES)
+    assert changes_from_paper(list(PAPER_POLICIES), Scenario()) == ""
+    assert changes_from_paper(list(PAPER_POLICIES), Scenario(n_cpi=600), quick=True) == ""
+
+
+def test_other_policies_and_scenarios_keep_the_paper_layout():
+    from crnsim.errors import ConfigError
+    from crnsim.paper.reproduce import paper_grid
+    from crnsim.paper.setting import capacities, changes_from_paper
+    from crnsim.scenario import Scenario
+
+    assert capacities(8) == (8, 5, 2) and capacities(30) == (30, 10, 5, 2)
+    grid = paper_grid(Scenario(n_nodes=8), 2, 0, ["round-robin", "ucb:c=2"])
+    swept = [(i, "round-robin") for i in range(3)]
+    assert grid.combos() == [*swept, (1, "ucb:c=2")]
+    with pytest.raises(ConfigError, match="n_nodes must be at least 5"):
+        paper_grid(Scenario(n_nodes=4, capacity=2), 2, 0)
+    said = changes_from_paper(["round-robin", "ucb:c=2"], Scenario(n_nodes=8, capacity=3))
+    assert "round-robin takes AoI's place" in said and "with ucb:c=2" in said
+    assert "n_nodes = 8 (paper: 15)" in said and "capacity = " not in said  # C is swept
+
+
+@pytest.mark.slow
+def test_reproduce_with_your_policy_and_scenario(tmp_path):
+    from typer.testing import CliRunner
+
+    from crnsim.cli import app
+
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text("n_nodes = 8\nobserve_prob = 0.5\n")
+    out = tmp_path / "mine"
+    args = ["reproduce", "--quick", "--runs", "2", "--workers", "1", "--out", str(out)]
+    args += ["--policy", "tests.policies.user_policies:LeastPolled", "--policy", "random"]
+    res = CliRunner().invoke(app, [*args, "--config", str(cfg)])
+    assert res.exit_code == 0, res.output
+    runs = pd.read_parquet(out / "runs.parquet")
+    mine = "tests.policies.user_policies:LeastPolled"
+    assert set(runs["policy"]) == {mine, "random"} and "aoi" not in set(runs["policy"])
+    assert sorted(runs.loc[runs["policy"] == mine, "capacity"].unique()) == [2, 5, 8]
+    assert set(runs.loc[runs["policy"] == "random", "capacity"]) == {5}
+    assert set(pd.read_parquet(out / "fig4_peak_age.parquet")["policy"]) == {mine, "random"}
+    for stem in ("fig1_single_track", "fig2_capacity_ecdf", "fig3_policy_ecdf", "fig6_targets"):
+        assert (out / f"{stem}.png").is_file()
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert f"{mine} takes AoI's place" in report
+    assert "n_nodes = 8 (paper: 15)" in report and "observe_prob = 0.5" in report
+    assert "not tested" in report  # the claims about AoI against random: no AoI ran

@@ -208,6 +208,7 @@ def animate(
     max_frames: int | None = None,
     dpi: int = 90,
     force: bool = False,
+    progress: bool = False,
 ) -> Path:
     """Simulate one traced run and write its animation to ``path`` (``.gif`` or ``.mp4``).
 
@@ -227,6 +228,9 @@ def animate(
         Replace an existing file at ``path`` (without it, an existing file is refused).
         The file appears whole or not at all: it is written unnamed and named when done, so
         a failed, interrupted or killed run leaves nothing behind (Linux).
+    progress
+        At a terminal, compile the engine first if it is not yet (saying so), and show
+        what runs: the simulation, then a bar of the frames written.
 
     Raises
     ------
@@ -246,20 +250,29 @@ def animate(
     check_frames(max_frames)
     if suffix == ".mp4" and not FFMpegWriter.isAvailable():
         raise ConfigError("animate: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
+    from crnsim.status import counter, ensure_compiled, step
+
     check_new_file(out, force=force, what="animate:")
-    result = simulate(scenario or Scenario(), policy, seed=seed, trace=True)
+    if progress:
+        ensure_compiled()
+    with step("simulating the run", enabled=progress):
+        result = simulate(scenario or Scenario(), policy, seed=seed, trace=True)
     if not len(result.periods):
         raise ConfigError(
             "animate: the run has no update period to draw; raise n_cpi or update_prob"
         )
     _, anim = animation_figure(result, max_frames=max_frames)
+    n_frames = len(_frames(result, max_frames))
     # The file is written unnamed, so the format is given, not taken from its name.
     writer = (
         _GifWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps, extra_args=["-f", "mp4"])
     )
     try:
-        with new_file(out, replace=force) as target:
-            anim.save(target, writer=writer, dpi=dpi)
+        with (
+            new_file(out, replace=force) as target,
+            counter(f"writing {out.name}: frames", n_frames, enabled=progress) as update,
+        ):
+            anim.save(target, writer=writer, dpi=dpi, progress_callback=lambda i, n: update(i + 1))
     except FileExistsError:
         raise ConfigError(f"animate: {out}: appeared during the run; --force replaces it") from None
     except OSError as exc:

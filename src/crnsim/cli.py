@@ -16,6 +16,7 @@ import typer
 
 from crnsim import __version__
 from crnsim.cli_common import (
+    STARTED,
     Backend,
     BlockSeconds,
     Force,
@@ -24,19 +25,27 @@ from crnsim.cli_common import (
     _error_axis,
     build_scenario,
     console,
+    elapsed,
+    err_console,
     fail,
     interrupted,
     note,
     note_quick_runs,
     policy_from_options,
     print_summary,
+    warn,
     write_run,
 )
 from crnsim.cli_guard import CrnsimGroup, set_debug
 from crnsim.errors import ConfigError
 from crnsim.experiments import BLOCK_SECONDS
-from crnsim.policies import POLICY_NAMES, Full
+from crnsim.experiments.suite import SUITE
+from crnsim.policies import AGES, METHODS, Full, available
 from crnsim.policies import label as policy_label
+from crnsim.status import ensure_compiled, step
+
+#: Every policy name the registry knows (built in, registered, entry points), for the help.
+POLICIES_HELP = ", ".join(available())
 
 app = typer.Typer(
     name="crnsim",
@@ -60,7 +69,11 @@ def _main(
     version: Annotated[
         bool,
         typer.Option(
-            "--version", callback=version_callback, is_eager=True, help="Show the version."
+            "--version",
+            metavar="",
+            callback=version_callback,
+            is_eager=True,
+            help="Show the version.",
         ),
     ] = False,
     debug: Annotated[
@@ -81,17 +94,13 @@ def run(
     policy: Annotated[
         str,
         typer.Option(
-            help=f"Selection policy spec: a name ({', '.join(POLICY_NAMES)}, or one a package "
-            "registers) with options, e.g. ucb:c=2,reward=mean or aoi:coverage, or an import "
-            "path module:Class."
+            help=f"Selection policy spec: a name ({POLICIES_HELP}) with options, e.g. "
+            "ucb:c=2,reward=mean or aoi:coverage, or an import path module:Class."
         ),
     ] = "aoi",
     method: Annotated[
         str | None,
-        typer.Option(
-            help="AoI solver: greedy-matching (default), hungarian, coverage, coverage-greedy, "
-            "additive."
-        ),
+        typer.Option(help=f"AoI solver: {', '.join(METHODS)} (default {METHODS[0]})."),
     ] = None,
     capacity: Annotated[
         int | None, typer.Option(help="C, nodes polled per update period (default 5).")
@@ -114,13 +123,18 @@ def run(
         typer.Option(help="Directory for periods/errors/tracks/peaks.parquet and scenario.json."),
     ] = None,
     trace: Annotated[
-        bool, typer.Option("--trace", help="Also write per-CPI truth, measurements, tracks, flags.")
+        bool,
+        typer.Option(
+            "--trace/--no-trace",
+            metavar="",
+            help="Also write per-CPI truth, measurements, tracks, flags.",
+        ),
     ] = False,
     age: Annotated[
         str | None,
         typer.Option(
-            help="AoI: Δ_j[t] in F_kj = Δ_j[t]/σ_kj is Δ_j[t−1] ('previous', default) or "
-            "Δ_j[t−1] + 1 ('incremented')."
+            help=f"AoI: Δ_j\\[t] in F_kj = Δ_j\\[t]/σ_kj is Δ_j\\[t−1] ('{AGES[0]}', "
+            f"default) or Δ_j\\[t−1] + 1 ('{AGES[1]}')."
         ),
     ] = None,
     reward: Annotated[
@@ -131,13 +145,15 @@ def run(
         float | None, typer.Option(help="UCB exploration constant c (default 1).")
     ] = None,
     engine: Annotated[
-        str,
+        str | None,
         typer.Option(
-            help="Kept for old scripts: auto, numpy and numba all run the one compiled engine."
+            hidden=True,
+            help="Deprecated: auto, numpy and numba all run the one compiled engine.",
         ),
-    ] = "auto",
+    ] = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Replace the results of an earlier run in --out.")
+        bool,
+        typer.Option("--force", metavar="", help="Replace the results of an earlier run in --out."),
     ] = False,
 ) -> None:
     """Simulate one run and print its summary (mean error, tracks under 5 m, ages, misses)."""
@@ -154,9 +170,11 @@ def run(
         pol = policy_from_options(
             policy, method=method, age=age, reward=reward, exploration=exploration
         )
-        from crnsim.simulation import check_engine
+        if engine is not None:
+            from crnsim.simulation import ENGINE_DEPRECATED, check_engine
 
-        check_engine(engine)
+            check_engine(engine)
+            warn(f"--{ENGINE_DEPRECATED}")
         check_memory(sc, trace=trace)
         if out is not None:
             folder = stack.enter_context(results_folder(out, force=force, keep_store=False))
@@ -175,7 +193,9 @@ def run(
         )
     name = policy_label(pol)
     with stack:
-        result = simulate(sc, pol, seed=seed, trace=trace, engine=engine)
+        ensure_compiled()
+        with step("simulating the run"):
+            result = simulate(sc, pol, seed=seed, trace=trace)
         try:
             if folder is not None:
                 write_run(folder, result, name=name, seed=seed)
@@ -201,12 +221,13 @@ def reproduce(
     workers: Workers = None,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/paper"),
     resume: Annotated[
-        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+        bool, typer.Option("--resume", metavar="", help="Keep the runs already finished in --out.")
     ] = False,
     quick: Annotated[
         bool,
         typer.Option(
             "--quick",
+            metavar="",
             help="At most 4 short runs per curve (fewer with --runs): checks the pipeline only.",
         ),
     ] = False,
@@ -221,8 +242,28 @@ def reproduce(
     error_axis: Annotated[
         str, typer.Option("--error-axis", help="ECDF error axis: log (default) or linear.")
     ] = "log",
+    policy: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--policy",
+            help="Redraw the figures with these policies (repeatable; specs as in crnsim run, "
+            "e.g. mymod:MyPolicy): the first takes AoI's place, swept over C, and all are "
+            "compared at C = 5. Default: aoi, ucb, random.",
+            show_default=False,
+        ),
+    ] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            help="TOML file of Scenario fields: the setting of every run instead of the "
+            "paper's (C is swept)."
+        ),
+    ] = None,
 ) -> None:
-    """Reproduce the paper's six figures, their data, and a report of which claims hold."""
+    """Reproduce the paper's six figures, their data, and a report of which claims hold.
+
+    With --policy or --config it redraws them for your policies or scenario; the report
+    then says what differs from the paper's setting."""
     from crnsim.paper.reproduce import QUICK, run_reproduce
 
     note_quick_runs(ctx, quick, runs, QUICK["runs"])
@@ -240,6 +281,8 @@ def reproduce(
             force=force,
             style=style,
             log_error=_error_axis(error_axis),
+            policies=policy or None,
+            scenario=build_scenario(config) if config is not None else None,
         )
     except ConfigError as exc:
         fail(str(exc))
@@ -256,8 +299,7 @@ def reproduce(
     verdicts = res["claims"]["verdict"].value_counts().to_dict()
     console.print("claims: " + ", ".join(f"{v} {k}" for k, v in verdicts.items()))
     console.print(
-        f"wrote {res['out']} ({res['wall_time']:.1f} s on {res['where']}); "
-        f"report: {res['report'][0]}"
+        f"wrote {res['out']} ({elapsed():.1f} s on {res['where']}); report: {res['report'][0]}"
     )
 
 
@@ -272,14 +314,14 @@ def sweep(
     ] = None,
     workers: Workers = None,
     resume: Annotated[
-        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+        bool, typer.Option("--resume", metavar="", help="Keep the runs already finished in --out.")
     ] = False,
     backend: Backend = None,
     scheduler: Scheduler = None,
     block_seconds: BlockSeconds = BLOCK_SECONDS,
     force: Force = False,
     yes: Annotated[
-        bool, typer.Option("--yes", help="Run a grid of more than 100,000 simulations.")
+        bool, typer.Option("--yes", metavar="", help="Run a grid of more than 100,000 simulations.")
     ] = False,
 ) -> None:
     """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
@@ -336,8 +378,7 @@ def compare(
         list[str] | None,
         typer.Option(
             "--scenario",
-            help="A scenario of the suite (repeatable): paper, tight, maneuvering, dense, "
-            "sparse, large, poor-sensors. Default: all of them.",
+            help=f"A scenario of the suite (repeatable): {', '.join(SUITE)}. Default: all of them.",
             show_default=False,
         ),
     ] = None,
@@ -353,7 +394,7 @@ def compare(
     runs: Annotated[int, typer.Option(help="Runs per scenario and policy.")] = 50,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("results/compare"),
     resume: Annotated[
-        bool, typer.Option("--resume", help="Keep the runs already finished in --out.")
+        bool, typer.Option("--resume", metavar="", help="Keep the runs already finished in --out.")
     ] = False,
     workers: Workers = None,
     backend: Backend = None,
@@ -362,6 +403,7 @@ def compare(
         bool,
         typer.Option(
             "--quick",
+            metavar="",
             help="A first look: every scenario and policy, at most 5 runs (fewer with "
             "--runs) of 500 CPIs.",
         ),
@@ -406,7 +448,7 @@ def compare(
     console.print(
         f"wrote {res['out']}: leaderboard.md, leaderboard.html, leaderboard.parquet, "
         f"runs.parquet, a figure per metric ({len(res['runs'])} simulations, "
-        f"{res['wall_time']:.1f} s on {res['where']})",
+        f"{elapsed():.1f} s on {res['where']})",
         highlight=False,
     )
 
@@ -420,7 +462,7 @@ def _terminate(signum: int, frame: object) -> None:
 def animate(
     file: Annotated[Path, typer.Argument(help="Output file: .gif (Pillow) or .mp4 (ffmpeg).")],
     policy: Annotated[
-        str, typer.Option(help=f"Selection policy: {', '.join(POLICY_NAMES)}.")
+        str, typer.Option(help=f"Selection policy spec (see crnsim run): a name ({POLICIES_HELP}).")
     ] = "aoi",
     method: Annotated[str | None, typer.Option(help="AoI solver (see crnsim run).")] = None,
     capacity: Annotated[int | None, typer.Option(help="C, nodes polled per update period.")] = None,
@@ -434,8 +476,10 @@ def animate(
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing FILE.")] = False,
 ) -> None:
-    """Animate one run: targets and their true paths, FC track ages and errors, and which
-    nodes are polled in each update period (and which were available)."""
+    """Animate one run: targets, FC tracks' ages and errors, the nodes available and polled.
+
+    Each frame is one update period: the targets and their true paths, the FC's tracks
+    with their ages and errors, and which nodes were available and which were polled."""
     from crnsim.animation import animate as write_animation
     from crnsim.animation import check_frames
 
@@ -443,15 +487,51 @@ def animate(
         check_frames(frames)
         sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(policy, method=method)
-        path = write_animation(file, sc, pol, seed=seed, fps=fps, max_frames=frames, force=force)
+        path = write_animation(
+            file, sc, pol, seed=seed, fps=fps, max_frames=frames, force=force, progress=True
+        )
     except ConfigError as exc:
         fail(str(exc))
     console.print(f"wrote {path}")
 
 
+@app.command()
+def warmup(
+    workers: Annotated[
+        int, typer.Option(help="Processes compiling at once (1: all in this one).")
+    ] = 2,
+    force: Annotated[
+        bool, typer.Option("--force", metavar="", help="Compile again even if compiled.")
+    ] = False,
+) -> None:
+    """Compile the engine now (once per crnsim version) rather than in the first command.
+
+    It compiles every step the built-in policies, a Python policy and a traced run need,
+    in up to --workers processes, and leaves a stamp in the cache so that no command
+    compiles again until crnsim's source, numba or Python change."""
+    from crnsim.engine.jit import COMPILED, cache_dir
+    from crnsim.warmup import COMPILE_MESSAGE, is_warm, warm_up
+
+    if workers < 1:
+        fail(f"--workers must be at least 1, got {workers}")
+    if not COMPILED:
+        console.print("crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile")
+        return
+    if is_warm() and not force:
+        console.print(f"crnsim: the engine is compiled already (cache: {cache_dir()})")
+        return
+    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False)
+    with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
+        warm_up(workers, force=True)
+    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}")
+
+
 def main() -> None:
     """Entry point of the ``crnsim`` command."""
     import signal
+    import time
+
+    STARTED[0] = time.perf_counter()
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _terminate)

@@ -8,6 +8,7 @@ command turns into :func:`fail`: one line naming what is wrong, exit status 2.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
@@ -47,6 +48,20 @@ def note_quick_runs(ctx: typer.Context, quick: bool, runs: int, most: int) -> No
     """``--quick`` runs at most ``most`` runs: say so when ``--runs`` asked for more."""
     if quick and runs > most and given(ctx, "runs"):
         note(f"--quick runs {most} runs, not --runs {runs}; drop --quick for {runs}")
+
+
+def warn(message: str) -> None:
+    """One line on stderr: what the user should change (a deprecated option, say)."""
+    err_console.print(f"crnsim: warning: {message}", highlight=False, markup=False, soft_wrap=True)
+
+
+#: When the command started (reset by :func:`crnsim.cli.main`): its times are wall times.
+STARTED = [time.perf_counter()]
+
+
+def elapsed() -> float:
+    """Seconds since the command started: the wall time of the whole command."""
+    return time.perf_counter() - STARTED[0]
 
 
 def interrupted(out: Path) -> None:
@@ -120,6 +135,7 @@ def policy_from_options(
 def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
     """The tables of one run into a results folder, replacing its old ones in one step."""
     from crnsim.io import write_json, write_parquet
+    from crnsim.provenance import code_provenance
 
     with folder.staged() as stage:
         write_parquet(result.periods, stage / "periods.parquet")
@@ -130,6 +146,7 @@ def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
         write_json(
             {
                 "crnsim_version": __version__,
+                "code": code_provenance(),
                 "policy": name,
                 "seed": seed,
                 "scenario": result.scenario.model_dump(),
@@ -165,7 +182,9 @@ Scheduler = Annotated[
 Force = Annotated[
     bool,
     typer.Option(
-        "--force", help="Replace the results in --out (only files crnsim wrote are deleted)."
+        "--force",
+        metavar="",
+        help="Replace the results in --out (only files crnsim wrote are deleted).",
     ),
 ]
 BlockSeconds = Annotated[

@@ -443,9 +443,18 @@ class NodeStage:
 
 
 def __getattr__(name: str) -> Any:
-    """The names that moved to :mod:`crnsim.node_history`, still importable from here."""
+    """The names that moved to :mod:`crnsim.node_history`, still importable from here for
+    one release, with a DeprecationWarning."""
     if name in ("NodeHistory", "join_blocks", "simulate_nodes"):
+        import warnings
+
         from crnsim import node_history
 
+        warnings.warn(
+            f"crnsim.nodes.{name} moved to crnsim.node_history.{name}; the old name goes in "
+            "crnsim 0.3",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return getattr(node_history, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -114,7 +114,7 @@ def simulate(
     policy: str | Policy = "aoi",
     seed: int = 0,
     trace: bool = False,
-    engine: str = "auto",
+    engine: str | None = None,
 ) -> RunResult:
     """Simulate one run of the network.
 
@@ -132,8 +132,9 @@ def simulate(
     trace
         Also keep per-CPI tables of truth, measurements, node tracks and flags.
     engine
-        Kept for compatibility: ``"auto"``, ``"numba"`` or ``"numpy"`` all run the one
-        compiled engine (crnsim has a single implementation of each step).
+        Deprecated, and ignored: ``"auto"``, ``"numba"`` or ``"numpy"`` all run the one
+        compiled engine (crnsim has a single implementation of each step). Giving it warns
+        (DeprecationWarning); it goes in crnsim 0.3.
     """
     check_engine(engine)
     seed = check_seed(seed)  # before any work: an int in [0, 2**64 - 1], never None
@@ -174,14 +175,26 @@ def as_scenario(value: Any, name: str = "scenario") -> Scenario:
     )
 
 
-#: Accepted values of ``engine`` (all run the same engine; kept so old calls still work).
+#: Accepted values of the deprecated ``engine`` (all run the same engine).
 ENGINES = ("auto", "numpy", "numba")
 
 
-def check_engine(engine: str) -> None:
-    """Raise ConfigError for an unknown ``engine`` name."""
+#: What giving ``engine`` (``--engine``) says: it is deprecated.
+ENGINE_DEPRECATED = (
+    "engine is deprecated and does nothing: there is one compiled engine; it goes in crnsim 0.3"
+)
+
+
+def check_engine(engine: str | None) -> None:
+    """Raise ConfigError for an unknown ``engine`` name; warn (DeprecationWarning) for any
+    name given, since every one runs the same engine. None, the default, says nothing."""
+    if engine is None:
+        return
     if engine not in ENGINES:
         raise ConfigError(f"unknown engine {engine!r} (choose from {', '.join(ENGINES)})")
+    import warnings
+
+    warnings.warn(ENGINE_DEPRECATED, DeprecationWarning, stacklevel=3)
 
 
 def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
@@ -302,7 +315,7 @@ def simulate_network(
     rng: dict[str, np.random.Generator],
     *,
     trace: bool = False,
-    engine: str = "auto",
+    engine: str | None = None,
     block_cpis: int | None = None,
 ) -> tuple[TargetHistory, NodeHistory]:
     """The policy-independent part of a run, whole: ground truth, update schedule and nodes.
@@ -328,7 +341,7 @@ def run_fusion_center(
     *,
     seed: int = 0,
     trace: bool = False,
-    engine: str = "auto",
+    engine: str | None = None,
 ) -> RunResult:
     """Run the fusion center and the policy over a whole, precomputed network history."""
     check_engine(engine)

@@ -111,11 +111,12 @@ def machine() -> str:
 def provenance(
     *, root_seed: int, runs: int, wall_time: float, workers: int | str, **extra: Any
 ) -> dict[str, Any]:
-    """Version, seed, runs, wall time and the machine of a set of runs; ``extra`` follows."""
-    from crnsim import __version__
+    """Version, source digest, commit (from a git checkout), seed, runs, wall time and the
+    machine of a set of runs; ``extra`` follows."""
+    from crnsim.provenance import code_provenance
 
     return {
-        "version": __version__,
+        **code_provenance(),
         "root_seed": root_seed,
         "runs": runs,
         "wall_time": round(wall_time, 1),

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from crnsim.policies import (
-    POLICY_NAMES,
     BasePolicy,
     PolicyError,
     check_policy,
@@ -131,7 +130,7 @@ def test_misspelled_hooks_only_near_misses() -> None:
         user_policies.FirstAvailable(skip=1),
         user_policies.LeastPolled(),
         user_policies.LeastPolledNoReset(),
-        *(make_policy(name) for name in POLICY_NAMES),
+        *(make_policy(name) for name in ("aoi", "ucb", "random", "round-robin", "full")),
         make_policy("ucb", c=2.0, reward="mean"),
     ],
     ids=type,

@@ -8,7 +8,6 @@ import pytest
 from crnsim.errors import ConfigError
 from crnsim.policies import (
     METHODS,
-    POLICY_NAMES,
     UCB,
     AoI,
     Full,
@@ -109,7 +108,9 @@ def test_make_policy_builds_each(name: str, cls: type) -> None:
     policy = make_policy(name)
     assert isinstance(policy, cls)
     assert isinstance(policy, Policy)
-    assert POLICY_NAMES.count(name) == 1
+    from crnsim.policies import available
+
+    assert available().count(name) == 1
 
 
 def test_make_policy_passes_arguments() -> None:
@@ -148,7 +149,7 @@ def test_unknown_policy_message_lists_choices() -> None:
     assert {"aoi", "ucb", "random", "round-robin", "full"} <= set(available())
 
 
-@pytest.mark.parametrize("name", POLICY_NAMES)
+@pytest.mark.parametrize("name", ["aoi", "ucb", "random", "round-robin", "full"])
 def test_check_policy_passes(name: str) -> None:
     check_policy(make_policy(name))
 
@@ -156,3 +157,12 @@ def test_check_policy_passes(name: str) -> None:
 @pytest.mark.parametrize("method", METHODS)
 def test_check_policy_passes_every_aoi_method(method: str) -> None:
     check_policy(make_policy("aoi", method=method), n_views=30, seed=1)
+
+
+def test_policy_names_is_deprecated_and_unchanged() -> None:
+    import crnsim.policies
+
+    with pytest.warns(DeprecationWarning, match=r"available\(\)"):
+        names = crnsim.policies.POLICY_NAMES
+    assert names == ("aoi", "ucb", "random", "round-robin", "full")
+    assert "POLICY_NAMES" not in crnsim.policies.__all__

@@ -124,6 +124,10 @@ def run_compare(
     ``leaderboard.html`` and a figure per metric (``<metric>.png`` and ``.pdf``).
     """
     from crnsim.experiments.leaderboard import write_leaderboard
+    from crnsim.provenance import code_provenance
+    from crnsim.status import step
+
+    t0 = time.perf_counter()  # wall times are of the whole call, checks to last file
 
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"--runs must be a positive integer, got {runs!r}")
@@ -142,7 +146,6 @@ def run_compare(
         on_start(grid)
     counter = Counter()
     load0 = _load()
-    t0 = time.perf_counter()
     opts: dict[str, Any] = dict(workers=n_workers, backend=backend, scheduler=scheduler)
     with grid_folder(
         grid, out, resume=resume, force=force, block_seconds=block_seconds, **opts
@@ -156,13 +159,15 @@ def run_compare(
             on_result=counter,
             **opts,
         )
+        with step("ranking the policies: the leaderboard's tables", enabled=progress):
+            runs_df = runs_table(table, grid, chosen)
+            runs_df.attrs["crnsim"] = code_provenance()  # in runs.parquet's metadata
+            board = leaderboard(runs_df, notes=policy_notes(grid.policies))
         wall = time.perf_counter() - t0
-        runs_df = runs_table(table, grid, chosen)
-        board = leaderboard(runs_df, notes=policy_notes(grid.policies))
         total = len(runs_df)
         loaded = total - counter.simulations
         provenance = {
-            "version": _version(),
+            **code_provenance(),
             "root_seed": seed,
             "runs": grid.runs,
             "n_cpi": None,  # per scenario: see the definitions
@@ -181,15 +186,16 @@ def run_compare(
             "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         }
         provenance.pop("n_cpi")
-        files = write_leaderboard(
-            folder.stage(),
-            board=board,
-            runs=runs_df,
-            scenarios=chosen,
-            grid=grid,
-            provenance=provenance,
-            quick=quick,
-        )
+        with step("writing the leaderboard and a figure per metric", enabled=progress):
+            files = write_leaderboard(
+                folder.stage(),
+                board=board,
+                runs=runs_df,
+                scenarios=chosen,
+                grid=grid,
+                provenance=provenance,
+                quick=quick,
+            )
     files = [folder.path / f.name for f in files]
     return {
         "out": folder.path,
@@ -199,16 +205,10 @@ def run_compare(
         "scenarios": chosen,
         "provenance": provenance,
         "files": files,
-        "wall_time": wall,
+        "wall_time": time.perf_counter() - t0,
         "simulated": counter.simulations,
         "where": where,
     }
-
-
-def _version() -> str:
-    from crnsim import __version__
-
-    return __version__
 
 
 def _machine() -> str:

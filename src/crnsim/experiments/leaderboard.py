@@ -323,6 +323,9 @@ def _intro(grid: Grid, board: pd.DataFrame) -> str:
 def _provenance_rows(provenance: Mapping[str, Any]) -> list[tuple[str, str]]:
     labels = {
         "version": "crnsim version",
+        "source_digest": "source digest",
+        "commit": "git commit",
+        "dirty": "uncommitted changes",
         "root_seed": "root seed",
         "runs": "runs per (scenario, policy)",
         "simulations": "simulations",

@@ -271,7 +271,9 @@ def run_grid(
     block_tasks
         Tasks per block, instead of sizing blocks from ``block_seconds``.
     progress
-        Show a progress bar; it counts simulations (point × policy × run).
+        Show a progress bar; it counts simulations (point × policy × run). Before the
+        first run of this crnsim version the engine is compiled here, once, saying so
+        (:func:`crnsim.status.ensure_compiled`; silently with ``progress=False``).
     on_result
         Called in this process with each finished task and its table, once per task.
     force
@@ -326,6 +328,10 @@ def run_grid(
                 stored = store.load(task) if store.done(task) else None
                 if stored is not None:
                     results[task.name] = stored
+        if len(results) < len(tasks):  # compile here first, saying so, not in every worker
+            from crnsim.status import ensure_compiled
+
+            ensure_compiled(enabled=progress)
         bar = stack.enter_context(Progress(grid.n_simulations, enabled=progress))
         bar.advance(sum(len(t.members) for t in tasks if t.name in results) if results else 0)
 

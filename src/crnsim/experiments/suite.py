@@ -20,7 +20,7 @@ import pandas as pd
 from crnsim.errors import ConfigError
 from crnsim.experiments.grid import METRICS, Grid, PolicyLike, policy_key
 from crnsim.experiments.ranking import REFERENCE
-from crnsim.policies import available, label, lookup, resolve
+from crnsim.policies import label, resolve
 from crnsim.presets import SUITE, SuiteScenario
 from crnsim.scenario import Scenario, read_toml
 
@@ -36,15 +36,9 @@ def builtin_policies() -> list[str]:
     A name is built in when its factory is defined in crnsim itself, so policies added to
     crnsim appear here on their own; a user's ``register`` or an entry point does not.
     """
-    names = []
-    for name in available():
-        try:
-            entry = lookup(name)
-        except ConfigError:  # a broken entry point is not a built-in
-            continue
-        if getattr(entry.factory, "__module__", "").startswith("crnsim."):
-            names.append(name)
-    return names
+    from crnsim.policies.registry import builtin_names
+
+    return builtin_names()
 
 
 def load_scenario_file(path: str | Path) -> SuiteScenario:

@@ -15,8 +15,10 @@ from crnsim.experiments.sweep_figures import (
     summary_rows,
     summary_table,
 )
-from crnsim.io import write_parquet
+from crnsim.io import write_json, write_parquet
 from crnsim.plots import facet_figure, save_figure, style
+from crnsim.provenance import code_provenance
+from crnsim.status import step
 from crnsim.tables import ecdf_table, series_table
 
 
@@ -45,7 +47,8 @@ def run_sweep(
     every metric, GOSPA first (:func:`crnsim.experiments.sweep_figures.metric_figure`: the
     metric against each grid variable with 95% intervals), ``ecdf.{png,pdf,parquet}`` and
     ``age.*``. The result's ``rows`` are the terminal table's, with each metric's interval
-    (:func:`crnsim.experiments.sweep_figures.summary_rows`).
+    (:func:`crnsim.experiments.sweep_figures.summary_rows`). ``provenance.json`` records
+    the code that ran (:func:`crnsim.provenance.code_provenance`).
 
     ``workers``, ``resume``, ``backend``, ``scheduler``, ``block_seconds``, ``force`` and
     ``yes`` are those of :func:`crnsim.experiments.run_grid`. ``out`` is locked while the
@@ -67,7 +70,11 @@ def run_sweep(
         fields = sorted({k for p in grid.points for k in p})
         table["combo"] = [combo_label(r, fields) for _, r in table.iterrows()]
         stage = folder.stage()
-        write_parquet(table[[*fields, "policy", "run", "seed", *METRICS]], stage / "runs.parquet")
+        runs = table[[*fields, "policy", "run", "seed", *METRICS]].copy()
+        runs.attrs["crnsim"] = code_provenance()  # in runs.parquet's metadata
+        write_parquet(runs, stage / "runs.parquet")
+        about = {**code_provenance(), "root_seed": grid.seed, "runs": grid.runs}
+        write_json(about, stage / "provenance.json")
         ecdf = ecdf_table(table, "combo")
         ages = series_table(table, "combo", {"mean_age_t": "mean_age"})
         write_parquet(ecdf, stage / "ecdf.parquet")
@@ -84,7 +91,7 @@ def run_sweep(
             if facet is not None:
                 df[facet] = df["combo"].map(key[facet])
         title = f"{grid.runs} runs per line"
-        with style("ieee"):
+        with step("drawing the plots", enabled=progress), style("ieee"):
             ecdf_fig = facet_figure(ecdf, facet, "line", kind="ecdf", title=title, log_x=True)
             save_figure(ecdf_fig, stage, "ecdf")
             save_figure(facet_figure(ages, facet, "line", kind="age", title=title), stage, "age")

@@ -35,6 +35,7 @@ def evaluate_claims(
     observe_prob: float,
     *,
     empty_start: bool | None = None,
+    reference: str = "aoi",
 ) -> pd.DataFrame:
     """Check each claim of the paper's Results section against the reproduced data.
 
@@ -60,6 +61,10 @@ def evaluate_claims(
         Whether the runs start from an empty scene. ``False`` makes the start-up spike
         "not tested" (the scene starts near steady state); ``None`` (unknown) judges the
         data as it is.
+    reference
+        The policy swept over the capacities (AoI in the paper): the claims about capacity
+        (Figs. 2, 5 and 6) are judged on its runs. Claims naming AoI, UCB or random in
+        Figs. 3 and 4 compare those policies, and are "not tested" where one is absent.
 
     Returns
     -------
@@ -149,10 +154,11 @@ def evaluate_claims(
             mean_targets,
             observe_prob,
             data.get("period_counts"),
+            reference,
         ),
         *track.fig3_claims(data.get("fig3_policy_ecdf")),
         *age.fig4_claims(data.get("fig4_peak_age")),
-        *age.fig5_claims(data.get("runs"), data.get("fig5_mean_age")),
+        *age.fig5_claims(data.get("runs"), data.get("fig5_mean_age"), reference),
         *age.fig6_claims(
             data.get("runs"),
             data.get("fig6_targets"),
@@ -161,6 +167,7 @@ def evaluate_claims(
             observe_prob,
             empty_start,
             data.get("period_counts"),
+            reference,
         ),
     ]
     return pd.DataFrame([r.__dict__ for r in rows], columns=list(COLUMNS))

@@ -89,11 +89,13 @@ F5 = "Fig. 5"
 F6 = "Fig. 6"
 
 
-def fig5_claims(runs: pd.DataFrame | None, curve: pd.DataFrame | None) -> list[R.Claim]:
+def fig5_claims(
+    runs: pd.DataFrame | None, curve: pd.DataFrame | None, reference: str = R.REFERENCE_POLICY
+) -> list[R.Claim]:
     c_dec = "higher-capacity networks are able to maintain a lower mean age"
     c_one = "A capacity of ten is sufficient to maintain an average age near one"
     c_sev = "any lower capacity results in an average age of several time steps"
-    s, source = R.stats_source(runs, "mean_age", curve, "mean_age")
+    s, source = R.stats_source(runs, "mean_age", curve, "mean_age", reference)
     if s is None:
         why = "No mean-age data (runs or fig5_mean_age)."
         return [R.untested(F5, c, why) for c in (c_dec, c_one, c_sev)]
@@ -178,6 +180,7 @@ def fig6_claims(
     observe_prob: float,
     empty_start: bool | None,
     counts: pd.DataFrame | None = None,
+    reference: str = R.REFERENCE_POLICY,
 ) -> list[R.Claim]:
     c_dec = "the network capacity is inversely correlated with the number of missed tracks"
     c_spike = "At the beginning of the simulation, the number of missed tracks spikes"
@@ -189,7 +192,7 @@ def fig6_claims(
     c_full_some = f"{c_full} (part 1 of 2: some missed tracks)"
     c_full_why = f"{c_full} (part 2 of 2: as many as the unobservable targets)"
     out: list[R.Claim] = []
-    s, source = R.stats_source(runs, "mean_missed", curve, "n_missed")
+    s, source = R.stats_source(runs, "mean_missed", curve, "n_missed", reference)
     if s is None:
         out.append(R.untested(F6, c_dec, "No missed-track data (runs or fig6_targets)."))
     else:

@@ -134,7 +134,11 @@ F2 = "Fig. 2"
 
 
 def bound_claim(
-    counts: pd.DataFrame | None, claim: str, mean_targets: float, observe_prob: float
+    counts: pd.DataFrame | None,
+    claim: str,
+    mean_targets: float,
+    observe_prob: float,
+    reference: str = R.REFERENCE_POLICY,
 ) -> R.Claim:
     """At C = 2 the FC hears about at most N̄ p_o C targets per update period, measured."""
     bound = mean_targets * observe_prob * R.CAP_MIN
@@ -148,7 +152,7 @@ def bound_claim(
     if not R.has(counts, "policy", "capacity", col):
         return R.untested(F2, claim, f"{arith}; no per-period counts (period_counts).")
     assert counts is not None
-    c2 = counts[(counts["capacity"] == R.CAP_MIN) & (counts["policy"] == R.REFERENCE_POLICY)]
+    c2 = counts[(counts["capacity"] == R.CAP_MIN) & (counts["policy"] == reference)]
     if c2.empty:
         return R.untested(F2, claim, f"{arith}; no sampled runs at C = {R.CAP_MIN}.")
     s = R.mean_ci_row(c2[col].to_numpy(float))
@@ -160,10 +164,11 @@ def bound_claim(
         v = R.PARTLY
     else:
         v = R.FAILS
+    who = "AoI" if reference == "aoi" else reference
     return R.Claim(
         F2,
         claim,
-        f"{arith}. Measured at C = {R.CAP_MIN} (AoI, {len(c2)} runs): {what}, "
+        f"{arith}. Measured at C = {R.CAP_MIN} ({who}, {len(c2)} runs): {what}, "
         f"{R.fmt_ci(s)}"
         + (f", at most {peak} in one period" if peak is not None else "")
         + f". Holds if the mean's 95% CI stays ≤ the bound + {100 * R.BOUND_TOL:g}%; partly if "
@@ -178,6 +183,7 @@ def fig2_claims(
     mean_targets: float,
     observe_prob: float,
     counts: pd.DataFrame | None = None,
+    reference: str = R.REFERENCE_POLICY,
 ) -> list[R.Claim]:
     c_slight = "reducing C by 33% to 10 results in very slightly reduced performance"
     c_much = "going down to C=5 results in much worse performance"
@@ -270,7 +276,7 @@ def fig2_claims(
             )
         )
 
-    out.append(bound_claim(counts, c_eight, mean_targets, observe_prob))
+    out.append(bound_claim(counts, c_eight, mean_targets, observe_prob, reference))
     out.append(
         R.untested(
             F2,

@@ -71,6 +71,8 @@ class Context:
     n_nodes: int | None = None
     runs: int | None = None
     log_error: bool = True
+    #: The policy swept over the capacities (Figs. 2, 5 and 6), for their titles.
+    policy: str = REFERENCE_POLICY
 
     def runs_text(self, what: str = "curve") -> str:
         return f", {self.runs} runs per {what}" if self.runs else ""
@@ -93,7 +95,7 @@ def fig2_capacity_ecdf(
     ctx = ctx or Context(n_nodes=n_nodes)
     require_columns(df, ["capacity"], "Fig. 2 table")
     labels = capacity_labels(df["capacity"], n_nodes if n_nodes is not None else ctx.n_nodes)
-    title = f"{policy_label(REFERENCE_POLICY)}{ctx.runs_text()}"
+    title = f"{policy_label(ctx.policy)}{ctx.runs_text()}"
     return ecdf_figure(df, "capacity", labels, title=title, log_x=ctx.log_error)
 
 
@@ -233,7 +235,7 @@ def fig5_mean_age(
     ctx = ctx or Context(n_nodes=n_nodes)
     require_columns(df, ["capacity"], "Fig. 5 table")
     labels = capacity_labels(df["capacity"], n_nodes if n_nodes is not None else ctx.n_nodes)
-    title = f"{policy_label(REFERENCE_POLICY)}{ctx.runs_text()}"
+    title = f"{policy_label(ctx.policy)}{ctx.runs_text()}"
     return age_figure(df, "capacity", labels, title=title)
 
 
@@ -304,7 +306,7 @@ def fig6_targets(
     if len(df):
         ax.set_xlim(float(df["t"].min()), float(df["t"].max()))
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=2)
-    fig.suptitle(f"{policy_label(REFERENCE_POLICY)}{ctx.runs_text()}")
+    fig.suptitle(f"{policy_label(ctx.policy)}{ctx.runs_text()}")
     return fig
 
 
@@ -337,6 +339,7 @@ def plot_all(
     *,
     style: str = "ieee",
     log_error: bool = True,
+    reference: str = REFERENCE_POLICY,
 ) -> list[str]:
     """Draw and save every figure whose table is present and non-empty.
 
@@ -355,6 +358,9 @@ def plot_all(
     log_error
         Draw the ECDFs (Figs. 2 and 3) on a logarithmic error axis (the default: on the
         paper's linear axis, the tracks of C ≥ 10 are squeezed into its first 5 m).
+    reference
+        The policy swept over the capacities (Figs. 2, 5 and 6; AoI in the paper), named
+        in their titles.
 
     Returns
     -------
@@ -362,7 +368,8 @@ def plot_all(
         The paths written, PNG then PDF for each figure, in the paper's order.
     """
     tables = {_ALIASES.get(k, k): v for k, v in data.items()}
-    ctx = Context(n_nodes=n_nodes, runs=runs_per_curve(tables.get("runs")), log_error=log_error)
+    runs = runs_per_curve(tables.get("runs"))
+    ctx = Context(n_nodes=n_nodes, runs=runs, log_error=log_error, policy=reference)
     written: list[str] = []
     with _style(style):
         for stem, draw in FIGURES.items():

@@ -57,6 +57,9 @@ FIGURE_CAPTIONS: dict[str, str] = {
 #: Provenance keys shown first, with their labels; other keys follow as given.
 PROVENANCE_LABELS: dict[str, str] = {
     "version": "crnsim version",
+    "source_digest": "Source digest",
+    "commit": "Git commit",
+    "dirty": "Uncommitted changes",
     "root_seed": "Root seed",
     "runs": "Runs",
     "wall_time": "Wall time",

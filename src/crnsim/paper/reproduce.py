@@ -9,6 +9,7 @@ that mean (Student's t across runs).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,14 +17,36 @@ import numpy as np
 import pandas as pd
 
 from crnsim.experiments import BLOCK_SECONDS, METRICS, Grid, run_grid, run_seed
+from crnsim.experiments.grid import PolicyLike
+from crnsim.paper.setting import (
+    PAPER_CAPACITIES,
+    PAPER_POLICIES,
+    POLICY_CAPACITY,
+    UNITS,
+    capacities,
+    changes_from_paper,
+    scenario_table,
+)
 from crnsim.paper.tracks import retirements, single_track, traced_run, turn_flags
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate
 from crnsim.tables import ecdf_table, mean_ci, provenance, series_table
 
-PAPER_CAPACITIES = (15, 10, 5, 2)
-PAPER_POLICIES = ("aoi", "ucb", "random")
-POLICY_CAPACITY = 5
+__all__ = [  # the setting's names too, where they were defined before
+    "PAPER_CAPACITIES",
+    "PAPER_POLICIES",
+    "POLICY_CAPACITY",
+    "QUICK",
+    "SAMPLE_RUNS",
+    "UNITS",
+    "figure_tables",
+    "paper_grid",
+    "run_reproduce",
+    "sampled_runs",
+    "scenario_table",
+    "session_provenance",
+]
+
 
 #: --quick: few, short runs, to check the whole pipeline in seconds (not for conclusions).
 QUICK = {"runs": 4, "n_cpi": 600}
@@ -31,17 +54,32 @@ QUICK = {"runs": 4, "n_cpi": 600}
 SAMPLE_RUNS = 20
 
 
-def paper_grid(base: Scenario, runs: int, seed: int) -> Grid:
-    """AoI at every capacity, plus UCB and random at C = 5 (AoI at C = 5 is shared)."""
-    points = [{"capacity": c} for c in PAPER_CAPACITIES]
-    five = PAPER_CAPACITIES.index(POLICY_CAPACITY)
-    pairs = [(i, "aoi") for i in range(len(points))] + [(five, p) for p in PAPER_POLICIES[1:]]
+def paper_grid(
+    base: Scenario,
+    runs: int,
+    seed: int,
+    policies: Sequence[PolicyLike] = PAPER_POLICIES,
+) -> Grid:
+    """The first policy (AoI) at every capacity, the others (UCB, random) at C = 5 (the
+    first policy's runs at C = 5 are shared)."""
+    points = [{"capacity": c} for c in capacities(base.n_nodes)]
+    if not any(p["capacity"] == POLICY_CAPACITY for p in points):
+        from crnsim.errors import ConfigError
+
+        raise ConfigError(
+            f"reproduce: n_nodes must be at least {POLICY_CAPACITY} (the policies are compared "
+            f"at C = {POLICY_CAPACITY}), got {base.n_nodes}"
+        )
+    five = [p["capacity"] for p in points].index(POLICY_CAPACITY)
+    pairs = [(i, policies[0]) for i in range(len(points))] + [(five, p) for p in policies[1:]]
     return Grid(
-        base=base, points=points, policies=list(PAPER_POLICIES), runs=runs, seed=seed, pairs=pairs
+        base=base, points=points, policies=list(policies), runs=runs, seed=seed, pairs=pairs
     )
 
 
-def sampled_runs(base: Scenario, seed: int, runs: int) -> dict[str, pd.DataFrame]:
+def sampled_runs(
+    base: Scenario, seed: int, runs: int, policies: Sequence[PolicyLike] = PAPER_POLICIES
+) -> dict[str, pd.DataFrame]:
     """Per-period detail of the first :data:`SAMPLE_RUNS` runs, simulated again.
 
     The runs table keeps summaries and a few curves per run; Fig. 4's distribution of peak
@@ -54,20 +92,26 @@ def sampled_runs(base: Scenario, seed: int, runs: int) -> dict[str, pd.DataFrame
     dict of DataFrame
         ``fig4_peak_age_dist``: ``policy``, ``peak_age`` (update periods), ``count``,
         ``share`` (of the policy's age resets), pooled over the sampled runs at
-        C = POLICY_CAPACITY. ``period_counts``: per (``policy``, ``capacity``, ``run``),
+        C = POLICY_CAPACITY, for every one of ``policies``; the first is also run at the
+        smallest capacity. ``period_counts``: per (``policy``, ``capacity``, ``run``),
         ``mean_peak_age``, ``mean_reports`` (reports the FC hears per update period),
         ``max_reports``, ``mean_heard`` and ``max_heard`` (targets the FC hears about per
         update period: its tracks whose age is reset to one) and ``mean_unobservable`` (live
         targets no node can see, per update period).
     """
+    from crnsim.experiments.grid import fresh_policy
+    from crnsim.policies import label
+
     k = min(runs, SAMPLE_RUNS)
-    pairs = [(p, POLICY_CAPACITY) for p in PAPER_POLICIES] + [("aoi", min(PAPER_CAPACITIES))]
+    pairs = [(p, POLICY_CAPACITY) for p in policies]
+    pairs.append((policies[0], min(capacities(base.n_nodes))))
     peaks: dict[str, list[np.ndarray]] = {}
     counts = []
-    for policy, cap in pairs:
+    for spec, cap in pairs:
         sc = base.replace(capacity=cap)
+        policy = label(spec)
         for run in range(k):
-            res = simulate(sc, policy, seed=run_seed(seed, run))
+            res = simulate(sc, fresh_policy(spec), seed=run_seed(seed, run))
             # Tracks the FC heard about in a period: their age is reset to one update period.
             heard = res.errors[res.errors["age"] <= 1.0].groupby("t").size()
             heard = heard.reindex(res.periods["t"], fill_value=0)
@@ -99,14 +143,19 @@ def sampled_runs(base: Scenario, seed: int, runs: int) -> dict[str, pd.DataFrame
 
 
 def figure_tables(
-    runs: pd.DataFrame, scenario: Scenario, samples: dict[str, pd.DataFrame] | None = None
+    runs: pd.DataFrame,
+    scenario: Scenario,
+    samples: dict[str, pd.DataFrame] | None = None,
+    *,
+    reference: str = "aoi",
 ) -> dict[str, pd.DataFrame]:
     """The data behind Figures 2–6, and ``runs`` (one row per run, summaries only).
 
     ``samples`` (from :func:`sampled_runs`) adds Fig. 4's distribution and the per-period
-    counts, with ``same_as_grid`` checked against ``runs``.
+    counts, with ``same_as_grid`` checked against ``runs``. ``reference`` is the label of
+    the policy swept over the capacities (Figs. 2, 5 and 6).
     """
-    aoi = runs[runs["policy"] == "aoi"]
+    aoi = runs[runs["policy"] == reference]
     at_c = runs[runs["capacity"] == POLICY_CAPACITY]
     peak = []
     for policy, g in at_c.groupby("policy", sort=False):
@@ -143,62 +192,6 @@ def figure_tables(
         out["fig4_peak_age_dist"] = samples["fig4_peak_age_dist"]
         out["period_counts"] = counts.drop(columns="mean_peak_age_grid")
     return out
-
-
-#: Unit of each Scenario field in the report ("" for a dimensionless number or a choice).
-#: A test checks that every field of :class:`crnsim.Scenario` has an entry.
-UNITS: dict[str, str] = {
-    "n_nodes": "nodes",
-    "capacity": "nodes per update period",
-    "birth_rate": "targets per CPI",
-    "retire_prob": "per CPI",
-    "turn_prob": "per CPI",
-    "region_size": "m",
-    "speed_min": "m/s",
-    "speed_max": "m/s",
-    "initial_scene": "",
-    "retire_on_exit": "",
-    "observe_prob": "",
-    "variance_shape": "",
-    "variance_scale": "m²",
-    "process_noise": "m²/s⁴",
-    "flag_threshold": "m",
-    "flag_hold": "CPIs",
-    "track_timeout": "CPIs or update periods (timeout_unit)",
-    "timeout_unit": "",
-    "report_variance": "",
-    "update_prob": "per CPI",
-    "fusion": "",
-    "age_unit": "",
-    "between_updates": "",
-    "alpha": "",
-    "beta": "",
-    "gamma": "",
-    "n_cpi": "CPIs",
-    "dt": "time unit of speeds",
-    "gospa_cutoff": "m",
-    "gospa_order": "",
-}
-
-
-def scenario_table(sc: Scenario) -> pd.DataFrame:
-    """The scenario for the report: ``Symbol``, ``Parameter`` (field), ``Value``, ``Unit``,
-    ``Meaning`` (the field's description, without its symbol)."""
-    rows = []
-    for name, info in Scenario.model_fields.items():
-        desc = (info.description or "").strip()
-        head, _, rest = desc.partition(", ")
-        symbolic = bool(rest) and len(head) <= 12 and " " not in head.replace(" (p_v)", "")
-        rows.append(
-            {
-                "Symbol": head if symbolic else "",
-                "Parameter": name,
-                "Value": getattr(sc, name),
-                "Unit": UNITS.get(name, ""),
-                "Meaning": (rest if symbolic else desc).rstrip("."),
-            }
-        )
-    return pd.DataFrame(rows)
 
 
 def session_provenance(
@@ -255,6 +248,8 @@ def run_reproduce(
     force: bool = False,
     style: str = "ieee",
     log_error: bool = True,
+    policies: Sequence[PolicyLike] | None = None,
+    scenario: Scenario | None = None,
 ) -> dict[str, Any]:
     """Reproduce every figure of the paper into ``out``; return a summary for the console.
 
@@ -267,6 +262,14 @@ def run_reproduce(
     ``style`` is a figure style of :data:`crnsim.plots.STYLES` (``"ieee"``: one IEEE
     column; ``"slides"``) and ``log_error`` draws the ECDFs on a logarithmic error axis
     (default; ``False``: linear, as in the paper).
+
+    ``policies`` (specs, objects, classes or factories; default :data:`PAPER_POLICIES`,
+    AoI, UCB and random) redraws the figures with other policies: the first takes AoI's
+    place, swept over the capacities (Figs. 1, 2, 5 and 6), and every one is compared at
+    C = 5 (Figs. 3 and 4). ``scenario`` (default: the paper's, ``Scenario()``) is the
+    setting of every run; its capacity is replaced by the swept ones, C = M, 10, 5 and 2
+    (those ≤ M), and ``quick`` shortens its runs. The report then says what differs from
+    the paper's setting.
     """
     from crnsim.errors import ConfigError
     from crnsim.experiments.runner import grid_folder
@@ -278,8 +281,13 @@ def run_reproduce(
     if style not in STYLES:
         raise ConfigError(f"--style must be one of {', '.join(STYLES)}, got {style!r}")
     check_seed(seed, "--seed")
-    base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
-    grid = paper_grid(base, min(runs, QUICK["runs"]) if quick else runs, seed)
+    started = time.perf_counter()
+    chosen = tuple(policies) if policies else PAPER_POLICIES
+    base = scenario if scenario is not None else Scenario()
+    if quick:
+        base = base.replace(n_cpi=QUICK["n_cpi"])
+    grid = paper_grid(base, min(runs, QUICK["runs"]) if quick else runs, seed, chosen)
+    grid.validate()  # a bad or doubled policy: one line, before the results folder
     opts: dict[str, Any] = dict(
         workers=workers, backend=backend, scheduler=scheduler, block_seconds=block_seconds
     )
@@ -293,8 +301,12 @@ def run_reproduce(
             progress=progress,
             style=style,
             log_error=log_error,
+            started=started,
+            base=base,
+            policies=chosen,
             **opts,
         )
+    res["wall_time"] = time.perf_counter() - started
     res["out"] = folder.path
     res["report"] = tuple(folder.path / Path(p).name for p in res["report"])
     return res
@@ -314,24 +326,33 @@ def _reproduce(
     progress: bool,
     style: str,
     log_error: bool,
+    started: float,
+    base: Scenario,
+    policies: Sequence[PolicyLike],
 ) -> dict[str, Any]:
-    """:func:`run_reproduce` in a locked results folder; files go to ``folder.stage()``."""
+    """:func:`run_reproduce` in a locked results folder; files go to ``folder.stage()``.
+
+    ``started`` is the ``time.perf_counter()`` of the call: wall times are the whole one's.
+    """
     from crnsim.experiments import default_workers, resolve_backend
+    from crnsim.experiments.grid import fresh_policy
     from crnsim.experiments.runner import where_it_runs
     from crnsim.io import write_parquet
     from crnsim.paper.claims import evaluate_claims
     from crnsim.paper.figures import plot_all
     from crnsim.paper.report import write_report
+    from crnsim.policies import label
+    from crnsim.provenance import code_provenance
+    from crnsim.status import step
 
     backend = resolve_backend(backend, scheduler, workers=workers)
     if quick:
         runs = min(runs, QUICK["runs"])
-    base = Scenario(n_cpi=QUICK["n_cpi"]) if quick else Scenario()
+    reference = label(policies[0])
     n_workers = None if scheduler is not None else min(workers or 10**9, default_workers())
     where = where_it_runs(backend, scheduler, n_workers)
-    t0 = time.perf_counter()
     table = run_grid(
-        paper_grid(base, runs, seed),
+        paper_grid(base, runs, seed, policies),
         out=folder,
         workers=n_workers,
         resume=resume,
@@ -340,8 +361,12 @@ def _reproduce(
         block_seconds=block_seconds,
         progress=progress,
     )
-    data = figure_tables(table, base, sampled_runs(base, seed, runs))
-    trace = traced_run(base, run_seed(seed, 0))
+    k = min(runs, SAMPLE_RUNS)
+    with step(f"simulating {k} runs again for Fig. 4 and the report's counts", enabled=progress):
+        samples = sampled_runs(base, seed, runs, policies)
+        data = figure_tables(table, base, samples, reference=reference)
+    with step("simulating the traced run of Fig. 1", enabled=progress):
+        trace = traced_run(base, run_seed(seed, 0), fresh_policy(policies[0]))
     track, info = single_track(base, run_seed(seed, 0), trace)
     track.attrs.update(info)
     data = {
@@ -351,17 +376,23 @@ def _reproduce(
         "retirements": retirements(trace, base),
     }
     out = folder.stage()
+    data["runs"].attrs["crnsim"] = code_provenance()  # in runs.parquet's metadata
     for stem, df in data.items():
         write_parquet(df, out / f"{stem}.parquet")
-    figures = plot_all(data, out, base.n_nodes, style=style, log_error=log_error)
-    claims = evaluate_claims(
-        data,
-        base.n_nodes,
-        base.mean_targets,
-        base.observe_prob,
-        empty_start=None,  # judged on the data: the FC starts empty even in a steady scene
-    )
-    wall = time.perf_counter() - t0
+    with step("drawing the figures", enabled=progress):
+        figures = plot_all(
+            data, out, base.n_nodes, style=style, log_error=log_error, reference=reference
+        )
+    with step("judging the paper's claims", enabled=progress):
+        claims = evaluate_claims(
+            data,
+            base.n_nodes,
+            base.mean_targets,
+            base.observe_prob,
+            empty_start=None,  # judged on the data: the FC starts empty even in a steady scene
+            reference=reference,
+        )
+    wall = time.perf_counter() - started
     counts = data["period_counts"]
     same = bool(counts["same_as_grid"].all())
     notes = [
@@ -381,32 +412,38 @@ def _reproduce(
         "The start-up spike of Fig. 6 is judged on the data: the scene starts near steady "
         "state, but the FC starts with no tracks.",
     ]
-    banner = None
+    banners = []
     if quick:
-        banner = (
+        banners.append(
             f"Quick run: {runs} runs of {base.n_cpi} CPIs per curve (the paper's are 100 runs "
             f"of {Scenario().n_cpi} CPIs). It checks the pipeline; its verdicts are not "
             "conclusions."
         )
+    changed = changes_from_paper([label(p) for p in policies], base, quick=quick)
+    if changed:
+        banners.append(changed)
+        notes.insert(0, changed)
+    banner = " ".join(banners) or None
     session = session_provenance(folder.path, out, resume=resume, wall=wall, runs_done=len(table))
-    md, html = write_report(
-        out,
-        scenario_table=scenario_table(base),
-        claims=claims,
-        provenance=provenance(
-            root_seed=seed,
-            runs=runs,
-            wall_time=session["wall_time"],
-            workers=where,
-            resumed=session["resumed"],
-            sessions=session["sessions"],
-            this_session=f"{session['this_session_s']:.1f} s",
-            **{"quick mode": quick},
-        ),
-        figures=figures,
-        notes=notes,
-        banner=banner,
-    )
+    with step("writing the report", enabled=progress):
+        md, html = write_report(
+            out,
+            scenario_table=scenario_table(base),
+            claims=claims,
+            provenance=provenance(
+                root_seed=seed,
+                runs=runs,
+                wall_time=session["wall_time"],
+                workers=where,
+                resumed=session["resumed"],
+                sessions=session["sessions"],
+                this_session=f"{session['this_session_s']:.1f} s",
+                **{"quick mode": quick},
+            ),
+            figures=figures,
+            notes=notes,
+            banner=banner,
+        )
     return {
         "out": out,
         "runs": runs,

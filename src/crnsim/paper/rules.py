@@ -147,15 +147,18 @@ def max_gap(p: pd.DataFrame) -> tuple[float, float, int]:
     return float(p["gap"].iloc[i]), float(p["threshold"].iloc[i]), i
 
 
-def run_stats(runs: pd.DataFrame | None, value: str) -> pd.DataFrame | None:
-    """Mean and 95% t-interval across runs of ``value`` per capacity (reference policy).
+def run_stats(
+    runs: pd.DataFrame | None, value: str, reference: str = REFERENCE_POLICY
+) -> pd.DataFrame | None:
+    """Mean and 95% t-interval across runs of ``value`` per capacity (of the ``reference``
+    policy, the one swept over the capacities).
 
     Index ``capacity``; columns ``mean``, ``ci_low``, ``ci_high``, ``n``.
     """
     if not has(runs, "policy", "capacity", value):
         return None
     assert runs is not None
-    r = runs[runs["policy"] == REFERENCE_POLICY]
+    r = runs[runs["policy"] == reference]
     if r.empty:
         return None
     g = r.groupby("capacity")[value]
@@ -179,12 +182,16 @@ def curve_stats(df: pd.DataFrame | None, value: str) -> pd.DataFrame | None:
 
 
 def stats_source(
-    runs: pd.DataFrame | None, run_col: str, curve: pd.DataFrame | None, curve_col: str
+    runs: pd.DataFrame | None,
+    run_col: str,
+    curve: pd.DataFrame | None,
+    curve_col: str,
+    reference: str = REFERENCE_POLICY,
 ) -> tuple[pd.DataFrame | None, str]:
-    s = run_stats(runs, run_col)
+    s = run_stats(runs, run_col, reference)
     if s is not None:
         n = int(s["n"].min())
-        return s, f"{REFERENCE_POLICY}, ≥ {n} runs per capacity, mean [95% CI]"
+        return s, f"{reference}, ≥ {n} runs per capacity, mean [95% CI]"
     s = curve_stats(curve, curve_col)
     return s, "time average of the figure's curve (no across-run CI)"
 

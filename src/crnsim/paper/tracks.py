@@ -19,9 +19,10 @@ from crnsim.simulation import simulate
 CAUSES = ("birth", "turn", "retirement", "innovation")
 
 
-def traced_run(scenario: Scenario, seed: int) -> dict[str, pd.DataFrame]:
-    """The per-CPI tables of one AoI run (Figure 1 and the turn statistics use it)."""
-    result = simulate(scenario, "aoi", seed=seed, trace=True)
+def traced_run(scenario: Scenario, seed: int, policy: Any = "aoi") -> dict[str, pd.DataFrame]:
+    """The per-CPI tables of one run of ``policy`` (AoI; Figure 1 and the turn statistics
+    use it)."""
+    result = simulate(scenario, policy, seed=seed, trace=True)
     assert result.trace is not None
     return result.trace
 

@@ -46,8 +46,25 @@ register("oracle", Oracle)
 register("dist-random", DistRandom)
 register("aoii", AoII)
 
-#: The built-in policies' names (every name :func:`available` lists is accepted).
-POLICY_NAMES = ("aoi", "ucb", "random", "round-robin", "full")
+#: Names kept one release for what was public, with the warning they give.
+_DEPRECATED = {
+    "POLICY_NAMES": (
+        ("aoi", "ucb", "random", "round-robin", "full"),
+        "crnsim.policies.POLICY_NAMES is deprecated (it lists 5 of the built-in policies): "
+        "use crnsim.policies.available(); it goes in crnsim 0.3",
+    ),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Deprecated names, still importable for one release, with a DeprecationWarning."""
+    if name in _DEPRECATED:
+        import warnings
+
+        value, message = _DEPRECATED[name]
+        warnings.warn(message, DeprecationWarning, stacklevel=2)
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_policy(name: str, method: str | None = None, **options: Any) -> Policy:
@@ -83,7 +100,6 @@ __all__ = [
     "AGES",
     "METHODS",
     "NOT_VISIBLE",
-    "POLICY_NAMES",
     "UCB",
     "UNKNOWN",
     "VISIBLE",

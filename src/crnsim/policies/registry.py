@@ -118,6 +118,16 @@ def available() -> list[str]:
     return names + sorted(set(_entry_points()) - set(names))
 
 
+def builtin_names() -> list[str]:
+    """Names of the policies crnsim ships, in registry order: those registered with a
+    factory defined in crnsim itself (not a user's ``register``, not an entry point)."""
+    return [
+        name
+        for name, entry in _REGISTRY.items()
+        if getattr(entry.factory, "__module__", "").startswith("crnsim.")
+    ]
+
+
 def lookup(name: str) -> Entry:
     """The registered policy ``name`` (case-insensitive), loading its entry point if needed.
 
