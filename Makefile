@@ -1,12 +1,13 @@
 # A fresh machine needs only Python 3.11+, pip and make.
 #   make reproduce   set up, then reproduce the paper's figures and report (results/paper)
 #   make test        set up, then run the tests, the linter and the type checker
+#   make check       the quick loop while editing: ruff, and the tests not marked slow
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup reproduce test coverage lint typecheck quick bench docs clean
+.PHONY: setup reproduce test check coverage lint typecheck quick bench docs clean
 
 setup: $(STAMP)
 
@@ -38,6 +39,11 @@ coverage: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m coverage run -m pytest -q -p no:cacheprovider \
 		-m "not slow" $(COVERAGE_TESTS)
 	$(BIN)/python -m coverage report
+
+check: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/python -m pytest -q -m "not slow"
 
 docs: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[docs]'

@@ -206,6 +206,7 @@ def test_each_ignored_or_implied_option_says_what_happens_in_one_line(tmp_path):
     assert "C = 15" in res.output
 
 
+@pytest.mark.slow
 def test_terminal_output_is_whole_at_80_columns(tmp_path):
     code = (
         "import sys; from crnsim.cli import main; "

@@ -213,6 +213,7 @@ def test_one_value_has_no_interval() -> None:
 # --- end to end -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_compare_writes_the_leaderboard_and_resumes_to_it(tmp_path: Path) -> None:
     files = [small_file(tmp_path), small_file(tmp_path, "other", SMALL + "turn_prob = 0.05\n")]
     kw = dict(policies=["aoi", "random", "ucb:c=2"], scenario_files=files, runs=3, seed=5)
@@ -264,6 +265,7 @@ def mymod(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     sys.modules.pop("mymod", None)
 
 
+@pytest.mark.slow
 def test_cli_quick_with_a_user_policy(tmp_path: Path, mymod: None) -> None:
     out = tmp_path / "out"
     res = CliRunner().invoke(

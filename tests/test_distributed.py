@@ -1,4 +1,5 @@
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -62,6 +63,7 @@ def test_dask_without_the_extra_is_a_config_error(monkeypatch, tmp_path):
     assert len(local) == 8
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_of_2_equals_1_local_worker():
     pytest.importorskip("distributed", reason=NEEDS_DASK)
     serial = run_grid(small_grid(), workers=1, progress=False)
@@ -69,6 +71,7 @@ def test_dask_local_cluster_of_2_equals_1_local_worker():
     pd.testing.assert_frame_equal(serial, dask2)
 
 
+@pytest.mark.slow
 def test_a_scheduler_fills_the_store_that_resume_reads(scheduler, tmp_path, monkeypatch):
     from crnsim.experiments import runner as experiments
 
@@ -100,6 +103,7 @@ def test_a_scheduler_fills_the_store_that_resume_reads(scheduler, tmp_path, monk
     pd.testing.assert_frame_equal(resumed, expected)
 
 
+@pytest.mark.slow
 def test_cli_sweep_on_a_scheduler_writes_the_local_table(scheduler, tmp_path):
     sweep = tmp_path / "s.toml"
     sweep.write_text(
@@ -169,8 +173,9 @@ def test_workers_with_other_versions_are_refused():
     with pytest.raises(ConfigError, match=r"worker tcp://b:1 has crnsim 0\.0\.1"):
         crn_dask.check_workers(FakeClient({"tcp://a:1": here, "tcp://b:1": old}), "tcp://s:1")
     edited = {**here, "crnsim source": "0" * 16}  # the same version number, other code
+    version = re.escape(crnsim.__version__)
     with pytest.raises(
-        ConfigError, match=r"worker tcp://a:1 has crnsim 0\.1\.0, crnsim source 0{16}"
+        ConfigError, match=rf"worker tcp://a:1 has crnsim {version}, crnsim source 0{{16}}"
     ):
         crn_dask.check_workers(FakeClient({"tcp://a:1": edited}), "tcp://s:1")
     missing = ModuleNotFoundError("No module named 'crnsim'")

@@ -216,6 +216,7 @@ def test_save_figure_writes_valid_png_and_pdf_atomically(tmp_path: Path, data):
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["peak.pdf", "peak.png"]
 
 
+@pytest.mark.slow
 def test_plot_all_writes_every_available_figure(tmp_path: Path, data):
     written = fg.plot_all(data, tmp_path, N_NODES)
     stems = [Path(p).stem for p in written[::2]]

@@ -78,6 +78,7 @@ def _run(sc, truth, history, pol):
 
 @pytest.mark.parametrize("kw", OPTIONS.values(), ids=OPTIONS.keys())
 @pytest.mark.parametrize("policy", ["aoi-greedy-matching", "ucb-sum", "random"])
+@pytest.mark.slow
 def test_engine_equals_literal_algorithm_2_under_every_option(kw, policy):
     sc, truth, history = _network(kw)
     sc, got = _run(sc, truth, history, POLICIES[policy]())
@@ -87,6 +88,7 @@ def test_engine_equals_literal_algorithm_2_under_every_option(kw, policy):
 
 @pytest.mark.parametrize("policy", POLICIES, ids=POLICIES.keys())
 @pytest.mark.parametrize("kw", [OPTIONS["paper"], OPTIONS["intersection"]], ids=["paper", "ci"])
+@pytest.mark.slow
 def test_every_policy_equals_literal_algorithm_2(policy, kw):
     sc, truth, history = _network(kw, n_cpi=300, seed=4)
     sc, got = _run(sc, truth, history, POLICIES[policy]())
@@ -96,6 +98,7 @@ def test_every_policy_equals_literal_algorithm_2(policy, kw):
 
 @pytest.mark.parametrize("policy", POLICIES, ids=POLICIES.keys())
 @pytest.mark.parametrize("kw", OPTIONS.values(), ids=OPTIONS.keys())
+@pytest.mark.slow
 def test_compiled_loop_equals_python_driver(policy, kw):
     """The two drivers run the same steps; this proves it for every policy and option."""
     sc, truth, history = _network(kw, n_cpi=300, seed=7)

@@ -102,6 +102,7 @@ def run(picks, h=None, n_nodes=2, capacity=1, **kw):
     return run.fc, periods, pol
 
 
+@pytest.mark.slow
 def test_ages_peaks_retirement_and_table():
     fc, ups, pol = run([[0], [1], [1], [0]])
     ages = [dict(zip(u.active_ids, u.ages, strict=True)) for u in ups]

@@ -6,6 +6,7 @@ import json
 import math
 import os
 
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
@@ -142,6 +143,7 @@ valid_policies = st.lists(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     st.one_of(valid_grids, st.dictionaries(st.sampled_from(FIELDS), grid_lists, max_size=2)),

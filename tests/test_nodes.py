@@ -17,6 +17,7 @@ def network(seed=0, trace=True, **kw):
 
 
 @pytest.mark.parametrize("kw", [{}, {"timeout_unit": "update"}, {"process_noise": 0.0, "dt": 0.5}])
+@pytest.mark.slow
 def test_every_track_matches_the_textbook_filter(kw):
     sc, _truth, _, h = network(1, **kw)
     meas = h.trace["measurements"]

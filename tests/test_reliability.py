@@ -402,6 +402,7 @@ def test_a_missing_or_corrupt_grid_json_is_an_error_not_a_restart(tmp_path):
     assert len(list((tmp_path / ".store").glob("g*.parquet"))) == 2  # nothing discarded
 
 
+@pytest.mark.slow
 def test_a_sweep_over_results_needs_resume_or_force(tmp_path):
     sweep = _toml(tmp_path, SWEEP, "s.toml")
     out = tmp_path / "o"

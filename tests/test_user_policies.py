@@ -152,6 +152,7 @@ def test_a_bad_policy_in_a_grid_is_named() -> None:
         run_grid(grid([object()]), workers=1, progress=False)
 
 
+@pytest.mark.slow
 def test_a_sweep_file_with_a_user_policy_and_ucb_c_2(mymod, tmp_path: Path) -> None:
     sweep = tmp_path / "s.toml"
     sweep.write_text(
@@ -172,6 +173,7 @@ def test_a_sweep_file_with_a_user_policy_and_ucb_c_2(mymod, tmp_path: Path) -> N
     )
 
 
+@pytest.mark.slow
 def test_a_bad_policy_in_a_sweep_file_is_exit_2(tmp_path: Path) -> None:
     sweep = tmp_path / "s.toml"
     sweep.write_text('runs = 1\npolicies = ["ucb:c=2", "nosuchmod:Policy"]\n')
@@ -183,6 +185,7 @@ def test_a_bad_policy_in_a_sweep_file_is_exit_2(tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_crnsim_run_with_a_policy_from_the_users_module(mymod, tmp_path: Path) -> None:
     out = tmp_path / "o"
     res = crnsim_cli(

@@ -34,6 +34,7 @@ def cases(draw):
 
 @settings(max_examples=200, deadline=None)
 @given(cases(), st.data())
+@pytest.mark.slow
 def test_a_multi_binary_action_always_polls_c_distinct_nodes_by_the_documented_rule(case, data):
     m, c, avail = case
     bits = np.array(data.draw(st.lists(st.integers(0, 1), min_size=m, max_size=m)), np.int8)

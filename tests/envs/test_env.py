@@ -69,6 +69,7 @@ def test_check_env_passes(action, reward):
 
 
 @pytest.mark.parametrize("policy", ["aoi", "ucb", "random", "info-gain", "aoi-journal"])
+@pytest.mark.slow
 def test_driving_the_env_with_a_policy_reproduces_simulate(policy):
     sc = crnsim.Scenario(n_cpi=600)
     ref = crnsim.simulate(sc, policy, seed=8)

@@ -166,6 +166,7 @@ def test_base_policy_hooks_are_no_ops_and_select_is_required() -> None:
         NoSelect()  # type: ignore[abstract]
 
 
+@pytest.mark.slow
 def test_policy_error_is_raised_under_python_dash_O(tmp_path) -> None:
     script = tmp_path / "check.py"
     script.write_text(
