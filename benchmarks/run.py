@@ -34,8 +34,8 @@ them:
    with ``crnsim.metrics.gospa_per_period`` replaced by a no-op (interleaved), ≤ 1.30×.
    --quick runs fewer seeds and repeats.
 
-crnsim has one engine (numba-compiled steps); its ``engine=`` argument is accepted for old
-calls but every value runs the same code, so there is no engine column. Stone Soup and
+crnsim has one engine (numba-compiled steps); its deprecated ``engine=`` argument runs the
+same code whatever the value, so there is no engine column. Stone Soup and
 filterpy are optional (``pip install -e '.[bench]'``); when absent their rows are skipped with
 a note. Timings are medians of repeats (time.perf_counter); nothing here passes or fails on a
 time or a memory size: each target is printed with its goal and "met" or "NOT met". The
