@@ -156,9 +156,9 @@ def test_the_paper_setting_is_unchanged_by_the_options():
     assert changes_from_paper(list(PAPER_POLICIES), Scenario(n_cpi=600), quick=True) == ""
 
 
-def test_other_policies_and_scenarios_keep_the_paper_layout():
+def test_other_policies_and_scenarios_keep_the_paper_layout(tmp_path):
     from crnsim.errors import ConfigError
-    from crnsim.paper.reproduce import paper_grid
+    from crnsim.paper.reproduce import paper_grid, run_reproduce
     from crnsim.paper.setting import capacities, changes_from_paper
     from crnsim.scenario import Scenario
 
@@ -168,6 +168,11 @@ def test_other_policies_and_scenarios_keep_the_paper_layout():
     assert grid.combos() == [*swept, (1, "ucb:c=2")]
     with pytest.raises(ConfigError, match="n_nodes must be at least 5"):
         paper_grid(Scenario(n_nodes=4, capacity=2), 2, 0)
+    with pytest.raises(ConfigError, match="--policy ucb is given twice"):
+        run_reproduce(tmp_path / "r", policies=["ucb", "random", "ucb"], quick=True)
+    with pytest.raises(ConfigError, match="n_nodes must be at least 5"):
+        run_reproduce(tmp_path / "r", scenario=Scenario(n_nodes=3, capacity=1), quick=True)
+    assert not (tmp_path / "r").exists()  # refused before the results folder
     said = changes_from_paper(["round-robin", "ucb:c=2"], Scenario(n_nodes=8, capacity=3))
     assert "round-robin takes AoI's place" in said and "with ucb:c=2" in said
     assert "n_nodes = 8 (paper: 15)" in said and "capacity = " not in said  # C is swept

@@ -26,7 +26,9 @@ from typing import Any
 __all__ = ["COMPILE_MESSAGE", "JOBS", "is_warm", "stamp_path", "warm_up"]
 
 #: What a command says before it compiles.
-COMPILE_MESSAGE = "compiling the engine, once per crnsim version, about 30 s"
+COMPILE_MESSAGE = (
+    "compiling the engine, once per crnsim version: about 30 s idle, longer under load"
+)
 
 #: The tiny runs of the warm-up, in groups a process each can run.
 JOBS = ("compiled", "python")

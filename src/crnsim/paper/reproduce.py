@@ -275,6 +275,7 @@ def run_reproduce(
     from crnsim.experiments.runner import grid_folder
     from crnsim.limits import check_seed
     from crnsim.plots import STYLES
+    from crnsim.policies import label
 
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise ConfigError(f"--runs must be at least 1, got {runs}")
@@ -283,6 +284,10 @@ def run_reproduce(
     check_seed(seed, "--seed")
     started = time.perf_counter()
     chosen = tuple(policies) if policies else PAPER_POLICIES
+    labels = [label(p) for p in chosen]
+    twice = sorted({name for name in labels if labels.count(name) > 1})
+    if twice:
+        raise ConfigError(f"--policy {twice[0]} is given twice; give each policy once")
     base = scenario if scenario is not None else Scenario()
     if quick:
         base = base.replace(n_cpi=QUICK["n_cpi"])
