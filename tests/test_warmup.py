@@ -87,6 +87,8 @@ def test_warmup_command(cold):
     res = runner.invoke(app, ["warmup", "--workers", "1"])
     assert res.exit_code == 0, res.output
     assert warmup.COMPILE_MESSAGE in res.output and "compiled the engine in" in res.output
+    said = res.output.splitlines()
+    assert len(said) == 2 and float(said[1].split()[4]) < 60  # whole lines; this command's time
     assert warmup.is_warm()
     again = runner.invoke(app, ["warmup"])
     assert again.exit_code == 0 and "compiled already" in again.output

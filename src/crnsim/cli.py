@@ -86,6 +86,10 @@ def _main(
     ] = False,
 ) -> None:
     """crnsim: simulate a cognitive radar network whose fusion center hears C of M nodes."""
+    import time
+
+    STARTED[0] = time.perf_counter()  # every command's times are its wall time from here
+
     set_debug(debug)
 
 
@@ -515,23 +519,25 @@ def warmup(
     if workers < 1:
         fail(f"--workers must be at least 1, got {workers}")
     if not COMPILED:
-        console.print("crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile")
+        console.print(
+            "crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile",
+            soft_wrap=True,
+        )
         return
     if is_warm() and not force:
-        console.print(f"crnsim: the engine is compiled already (cache: {cache_dir()})")
+        console.print(
+            f"crnsim: the engine is compiled already (cache: {cache_dir()})", soft_wrap=True
+        )
         return
-    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False)
+    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False, soft_wrap=True)
     with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
         warm_up(workers, force=True)
-    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}")
+    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}", soft_wrap=True)
 
 
 def main() -> None:
     """Entry point of the ``crnsim`` command."""
     import signal
-    import time
-
-    STARTED[0] = time.perf_counter()
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _terminate)

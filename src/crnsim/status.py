@@ -114,5 +114,6 @@ def ensure_compiled(*, enabled: bool = True, workers: int = 2) -> float:
         "next runs)",
         highlight=False,
         markup=False,
+        soft_wrap=True,
     )
     return seconds
