@@ -26,7 +26,6 @@ from crnsim.cli_common import (
     build_scenario,
     console,
     elapsed,
-    err_console,
     fail,
     interrupted,
     note,
@@ -44,7 +43,6 @@ from crnsim.policies import AGES, METHODS, Full, available
 from crnsim.policies import label as policy_label
 from crnsim.status import ensure_compiled, step
 
-#: Every policy name the registry knows (built in, registered, entry points), for the help.
 POLICIES_HELP = ", ".join(available())
 
 app = typer.Typer(
@@ -69,11 +67,7 @@ def _main(
     version: Annotated[
         bool,
         typer.Option(
-            "--version",
-            metavar="",
-            callback=version_callback,
-            is_eager=True,
-            help="Show the version.",
+            "--version", metavar="", callback=version_callback, is_eager=True, help="The version."
         ),
     ] = False,
     debug: Annotated[
@@ -257,11 +251,7 @@ def reproduce(
         ),
     ] = None,
     config: Annotated[
-        Path | None,
-        typer.Option(
-            help="TOML file of Scenario fields: the setting of every run instead of the "
-            "paper's (C is swept)."
-        ),
+        Path | None, typer.Option(help="TOML file of Scenario fields for every run (C is swept).")
     ] = None,
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold.
@@ -480,10 +470,7 @@ def animate(
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing FILE.")] = False,
 ) -> None:
-    """Animate one run: targets, FC tracks' ages and errors, the nodes available and polled.
-
-    Each frame is one update period: the targets and their true paths, the FC's tracks
-    with their ages and errors, and which nodes were available and which were polled."""
+    """Animate one run: targets, FC tracks' ages and errors, the nodes available and polled."""
     from crnsim.animation import animate as write_animation
     from crnsim.animation import check_frames
 
@@ -510,29 +497,10 @@ def warmup(
 ) -> None:
     """Compile the engine now (once per crnsim version) rather than in the first command.
 
-    It compiles every step the built-in policies, a Python policy and a traced run need,
-    in up to --workers processes, and leaves a stamp in the cache so that no command
-    compiles again until crnsim's source, numba or Python change."""
-    from crnsim.engine.jit import COMPILED, cache_dir
-    from crnsim.warmup import COMPILE_MESSAGE, is_warm, warm_up
+    It compiles what the built-ins need; no command compiles again until crnsim changes."""
+    from crnsim.cli_common import run_warmup
 
-    if workers < 1:
-        fail(f"--workers must be at least 1, got {workers}")
-    if not COMPILED:
-        console.print(
-            "crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile",
-            soft_wrap=True,
-        )
-        return
-    if is_warm() and not force:
-        console.print(
-            f"crnsim: the engine is compiled already (cache: {cache_dir()})", soft_wrap=True
-        )
-        return
-    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False, soft_wrap=True)
-    with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
-        warm_up(workers, force=True)
-    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}", soft_wrap=True)
+    run_warmup(workers, force=force)
 
 
 def main() -> None:

@@ -194,3 +194,28 @@ BlockSeconds = Annotated[
         help="Target seconds of work in each block of runs sent to a worker.",
     ),
 ]
+
+
+def run_warmup(workers: int, *, force: bool) -> None:
+    """``crnsim warmup``: compile the engine in up to ``workers`` processes, saying so."""
+    from crnsim.engine.jit import COMPILED, cache_dir
+    from crnsim.status import step
+    from crnsim.warmup import COMPILE_MESSAGE, is_warm, warm_up
+
+    if workers < 1:
+        fail(f"--workers must be at least 1, got {workers}")
+    if not COMPILED:
+        console.print(
+            "crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile",
+            soft_wrap=True,
+        )
+        return
+    if is_warm() and not force:
+        console.print(
+            f"crnsim: the engine is compiled already (cache: {cache_dir()})", soft_wrap=True
+        )
+        return
+    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False, soft_wrap=True)
+    with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
+        warm_up(workers, force=True)
+    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}", soft_wrap=True)
