@@ -8,6 +8,7 @@ command turns into :func:`fail`: one line naming what is wrong, exit status 2.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any
@@ -47,6 +48,20 @@ def note_quick_runs(ctx: typer.Context, quick: bool, runs: int, most: int) -> No
     """``--quick`` runs at most ``most`` runs: say so when ``--runs`` asked for more."""
     if quick and runs > most and given(ctx, "runs"):
         note(f"--quick runs {most} runs, not --runs {runs}; drop --quick for {runs}")
+
+
+def warn(message: str) -> None:
+    """One line on stderr: what the user should change (a deprecated option, say)."""
+    err_console.print(f"crnsim: warning: {message}", highlight=False, markup=False, soft_wrap=True)
+
+
+#: When the command started (reset by :func:`crnsim.cli.main`): its times are wall times.
+STARTED = [time.perf_counter()]
+
+
+def elapsed() -> float:
+    """Seconds since the command started: the wall time of the whole command."""
+    return time.perf_counter() - STARTED[0]
 
 
 def interrupted(out: Path) -> None:
@@ -120,6 +135,7 @@ def policy_from_options(
 def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
     """The tables of one run into a results folder, replacing its old ones in one step."""
     from crnsim.io import write_json, write_parquet
+    from crnsim.provenance import code_provenance
 
     with folder.staged() as stage:
         write_parquet(result.periods, stage / "periods.parquet")
@@ -130,6 +146,7 @@ def write_run(folder: Any, result: Any, *, name: str, seed: int) -> None:
         write_json(
             {
                 "crnsim_version": __version__,
+                "code": code_provenance(),
                 "policy": name,
                 "seed": seed,
                 "scenario": result.scenario.model_dump(),
@@ -165,7 +182,9 @@ Scheduler = Annotated[
 Force = Annotated[
     bool,
     typer.Option(
-        "--force", help="Replace the results in --out (only files crnsim wrote are deleted)."
+        "--force",
+        metavar="",
+        help="Replace the results in --out (only files crnsim wrote are deleted).",
     ),
 ]
 BlockSeconds = Annotated[
@@ -175,3 +194,28 @@ BlockSeconds = Annotated[
         help="Target seconds of work in each block of runs sent to a worker.",
     ),
 ]
+
+
+def run_warmup(workers: int, *, force: bool) -> None:
+    """``crnsim warmup``: compile the engine in up to ``workers`` processes, saying so."""
+    from crnsim.engine.jit import COMPILED, cache_dir
+    from crnsim.status import step
+    from crnsim.warmup import COMPILE_MESSAGE, is_warm, warm_up
+
+    if workers < 1:
+        fail(f"--workers must be at least 1, got {workers}")
+    if not COMPILED:
+        console.print(
+            "crnsim: numba is off (NUMBA_DISABLE_JIT or no numba): nothing to compile",
+            soft_wrap=True,
+        )
+        return
+    if is_warm() and not force:
+        console.print(
+            f"crnsim: the engine is compiled already (cache: {cache_dir()})", soft_wrap=True
+        )
+        return
+    err_console.print(f"crnsim: {COMPILE_MESSAGE} …", highlight=False, markup=False, soft_wrap=True)
+    with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
+        warm_up(workers, force=True)
+    console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}", soft_wrap=True)
