@@ -354,7 +354,6 @@ def test_a_second_ctrl_c_does_not_cut_the_cleanup_short(tmp_path, monkeypatch):
 
     monkeypatch.setattr(crn_io, "_holds_nothing", interrupted_again)
     out = tmp_path / "new"
-    with pytest.raises(KeyboardInterrupt):
-        with crn_io.results_folder(out, keep_store=False):
-            raise KeyboardInterrupt  # the first Ctrl-C, mid-run
+    with pytest.raises(KeyboardInterrupt), crn_io.results_folder(out, keep_store=False):
+        raise KeyboardInterrupt  # the first Ctrl-C, mid-run
     assert not out.exists()

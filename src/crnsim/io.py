@@ -470,9 +470,8 @@ def results_folder(
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM held back until the block ends, then delivered to the handlers
-    they had (main thread only; a signal mask would not do: any other thread of the
-    process may take the signal for the main thread)."""
+    """SIGINT and SIGTERM held back until the block ends, then delivered (main thread only;
+    not a signal mask: numba's threads would take the signal for the main thread)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -496,8 +495,7 @@ def _signals_held() -> Iterator[None]:
 
 
 def _clean_up(path: Path, *, ok: bool, fresh: bool, created: bool) -> None:
-    """After a failed command: a folder that holds nothing of ours loses our files, and is
-    removed if this command created it."""
+    """After a failure: our files go from a folder holding nothing else (it too, if new)."""
     if ok or not fresh or not _holds_nothing(path):  # results, or files of ours to keep
         return
     # Best effort: a permission changed meanwhile must not hide the error raised.
