@@ -340,18 +340,9 @@ def sweep(
         fail(str(exc))
     except KeyboardInterrupt:
         interrupted(target)
-    from crnsim.experiments import METRICS
-
     fields = sorted({k for p in grid.points for k in p})
-    rows = [
-        {
-            **dict(zip([*fields, "policy"], key, strict=True)),
-            **{m: float(g[m].mean()) for m in METRICS},
-        }
-        for key, g in res["table"].groupby([*fields, "policy"], sort=False)
-    ]
-    print_summary(
-        f"crnsim sweep {file.name}: {grid.runs} runs per point", rows, [*fields, "policy"]
+    print_summary(  # each metric's mean ± the half-width of its 95% interval
+        f"crnsim sweep {file.name}: {grid.runs} runs per point", res["rows"], [*fields, "policy"]
     )
     console.print(f"wrote {res['out']}")
 
