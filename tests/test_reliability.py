@@ -477,7 +477,7 @@ def test_every_test_the_reliability_page_names_exists():
 
     text = DOC.read_text()
     tests = DOC.parents[1] / "tests"
-    source = "".join(p.read_text() for p in tests.glob("test_*.py"))
+    source = "".join(p.read_text() for p in tests.rglob("test_*.py"))  # subfolders too
     named = set(re.findall(r"`(?:tests/\w+\.py::)?(test_\w+)`", text))
     assert len(named) > 25
     for name in named:
@@ -494,5 +494,5 @@ def test_run_and_sweep_results_replace_each_other_only_with_force(tmp_path):
     assert cli("run", "--n-cpi", "60", "--out", out, "--force").exit_code == 0
     assert sorted(p.name for p in out.iterdir()) == sorted(
         [".crnsim.json", ".lock", "errors.parquet", "nodes.parquet", "peaks.parquet",
-         "periods.parquet", "scenario.json"]
+         "periods.parquet", "scenario.json", "tracks.parquet"]
     )  # fmt: skip
