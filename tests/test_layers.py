@@ -82,14 +82,26 @@ def load_time_imports(path: Path, modules: set[str]) -> set[str]:
                     visit(node.orelse)
             elif isinstance(node, ast.Try):
                 visit(node.body)
-            elif isinstance(node, ast.Import):
-                found.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                for a in node.names:
-                    sub = f"{node.module}.{a.name}"
-                    found.add(sub if sub in modules else node.module)
+            else:
+                add_import(node, modules, found)
 
     visit(ast.parse(path.read_text(encoding="utf-8")).body)
+    return with_packages(found, own, modules)
+
+
+def add_import(node: ast.stmt, modules: set[str], found: set[str]) -> None:
+    """The modules an import statement names (absolute imports only) into ``found``."""
+    if isinstance(node, ast.Import):
+        found.update(a.name for a in node.names)
+    elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        for a in node.names:
+            sub = f"{node.module}.{a.name}"
+            found.add(sub if sub in modules else node.module)
+
+
+def with_packages(found: set[str], own: list[str], modules: set[str]) -> set[str]:
+    """The crnsim modules of ``found``, each with the packages it loads on the way, other
+    than those of the importing module ``own`` (its name's parts)."""
     loaded: set[str] = set()
     for name in found & modules:
         parts = name.split(".")
@@ -104,24 +116,11 @@ def load_time_imports(path: Path, modules: set[str]) -> set[str]:
 def all_imports(path: Path, modules: set[str]) -> set[str]:
     """The crnsim modules a file imports anywhere (deferred imports in functions too), each
     with the packages it loads on the way, other than the file's own."""
-    own = module_name(path).split(".")
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.Import):
-            found.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            for a in node.names:
-                sub = f"{node.module}.{a.name}"
-                found.add(sub if sub in modules else node.module)
-    loaded: set[str] = set()
-    for name in found & modules:
-        parts = name.split(".")
-        loaded |= {
-            ".".join(parts[:i])
-            for i in range(1, len(parts) + 1)
-            if parts[:i] != own[:i] or i > len(own)
-        }
-    return loaded & modules
+        if isinstance(node, ast.stmt):
+            add_import(node, modules, found)
+    return with_packages(found, module_name(path).split("."), modules)
 
 
 def cycles_of(graph: dict[str, set[str]]) -> list[list[str]]:
