@@ -105,3 +105,11 @@ def test_many_lines_put_the_legend_outside_the_axes():
     df = sweep_ecdf(12, capacities=(5,)).drop(columns="capacity")
     fig = plots.ecdf_figure(df, "line")
     assert fig.axes[0].get_legend() is None and len(fig.legends) == 1
+
+
+def test_policy_labels_keep_the_spelling_of_specs_and_import_paths():
+    from crnsim.plots import policy_label
+
+    assert policy_label("aoi") == "AoI" and policy_label("ucb:c=2") == "UCB:c=2"
+    assert policy_label("mymod.policies:LeastPolled") == "mymod.policies:LeastPolled"
+    assert policy_label("my_policy") == "My policy"

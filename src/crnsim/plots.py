@@ -152,8 +152,15 @@ def capacity_label(capacity: int, n_nodes: int | None = None) -> str:
 
 
 def policy_label(policy: str) -> str:
-    """Display name of a policy (``"aoi"`` → ``"AoI"``); unknown names are capitalised."""
-    return POLICY_LABELS.get(policy, policy.replace("_", " ").capitalize())
+    """Display name of a policy (``"aoi"`` → ``"AoI"``, ``"ucb:c=2"`` → ``"UCB:c=2"``);
+    other plain names are capitalised, and a spec with options or an import path keeps its
+    own spelling (``mymod.sub:MyPolicy``: case matters in it)."""
+    if policy in POLICY_LABELS:
+        return POLICY_LABELS[policy]
+    head, sep, rest = policy.partition(":")
+    if sep or "." in head:
+        return POLICY_LABELS.get(head, head) + sep + rest
+    return policy.replace("_", " ").capitalize()
 
 
 def require_columns(df: pd.DataFrame, columns: Iterable[str], what: str) -> None:
