@@ -15,22 +15,10 @@ from typer.testing import CliRunner
 
 import crnsim.simulation
 from crnsim.animation import _GifWriter
-from crnsim.cli import app
+from tests.cli_checks import cli, refused
 
 runner = CliRunner()
 TINY = ["--n-cpi", "40", "--frames", "2", "--fps", "4"]
-
-
-def cli(*args):
-    return runner.invoke(app, [str(a) for a in args])
-
-
-def refused(res, *words):
-    assert res.exit_code == 2, res.output
-    lines = [line for line in res.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("crnsim: error: "), res.output
-    for word in words:
-        assert word in lines[0], res.output
 
 
 @pytest.fixture

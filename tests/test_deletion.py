@@ -15,7 +15,6 @@ import pytest
 from typer.testing import CliRunner
 
 from crnsim import ConfigError
-from crnsim.cli import app
 from crnsim.io import check_output, results_folder
 from crnsim.ownership import (
     MARKER,
@@ -25,22 +24,10 @@ from crnsim.ownership import (
     stage_prefix,
     unchanged,
 )
+from tests.cli_checks import cli, refused
 
 runner = CliRunner()
 SWEEP = 'runs = 1\nseed = 1\npolicies = ["aoi"]\n[scenario]\nn_cpi = 80\n[grid]\ncapacity = [2]\n'
-
-
-def cli(*args):
-    return runner.invoke(app, [str(a) for a in args])
-
-
-def refused(res, *words):
-    """Exit status 2, one line naming what is wrong, no traceback."""
-    assert res.exit_code == 2, res.output
-    lines = [line for line in res.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("crnsim: error: "), res.output
-    for word in words:
-        assert word in lines[0], res.output
 
 
 def ran(res):

@@ -14,6 +14,7 @@ from crnsim.experiments.suite import SUITE, suite_grid
 from crnsim.policies import resolve
 from crnsim.policies.registry import build, is_policy_class
 from crnsim.simulation import as_scenario
+from tests.cli_checks import refused
 
 runner = CliRunner()
 
@@ -28,20 +29,12 @@ ATTACKS = [
 ]
 
 
-def one_line_error(res, *words):
-    assert res.exit_code == 2, res.output
-    lines = [line for line in res.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("crnsim: error: "), res.output
-    for word in words:
-        assert word in lines[0], res.output
-
-
 @pytest.mark.parametrize("spec", ATTACKS)
 def test_a_spec_that_is_not_a_policy_is_refused_before_it_runs(spec, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ConfigError, match=r"not a policy|must be key=value"):
         resolve(spec)
-    one_line_error(runner.invoke(app, ["run", "--policy", spec, "--n-cpi", "20"]), "policy")
+    refused(runner.invoke(app, ["run", "--policy", spec, "--n-cpi", "20"]), "policy")
     sweep = tmp_path / "s.toml"
     sweep.write_text(f"runs = 1\npolicies = [{spec!r}]\n[grid]\ncapacity = [2]\n")
     with pytest.raises(ConfigError, match="field 'policies'"):

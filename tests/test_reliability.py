@@ -16,31 +16,16 @@ from typer.testing import CliRunner
 
 import crnsim
 from crnsim import ConfigError, Scenario
-from crnsim.cli import app
 from crnsim.experiments import Grid, load_sweep, run_grid
 from crnsim.io import results_folder
 from crnsim.limits import estimate_bytes
+from tests.cli_checks import cli, refused
 
 runner = CliRunner()
 
 SWEEP = (
     'runs = 2\nseed = 1\npolicies = ["aoi"]\n[scenario]\nn_cpi = 120\n[grid]\ncapacity = [2, 5]\n'
 )
-
-
-def cli(*args):
-    return runner.invoke(app, [str(a) for a in args])
-
-
-def refused(res, *words):
-    """Exit status 2, one line naming what is wrong, no traceback."""
-    assert res.exit_code == 2, res.output
-    lines = [line for line in res.output.splitlines() if line.strip()]
-    assert len(lines) == 1, res.output
-    assert lines[0].startswith("crnsim: error: "), res.output
-    assert "Traceback" not in res.output
-    for word in words:
-        assert word in lines[0], res.output
 
 
 def small_grid(runs=2, seed=7):
