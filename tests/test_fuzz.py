@@ -18,7 +18,7 @@ from crnsim.experiments import load_sweep
 from crnsim.limits import estimate_bytes
 
 runner = CliRunner()
-FIELDS = sorted(Scenario.model_fields)
+FIELDS = sorted(Scenario.fields())
 FUZZ = settings(
     max_examples=40,
     deadline=None,
@@ -185,13 +185,13 @@ def test_the_command_line_runs_a_random_grid_or_says_why(
 def bounds(name):
     """The (lowest, highest) value a Scenario field accepts, from its declared range."""
     lo = hi = None
-    for m in Scenario.model_fields[name].metadata:
+    for m in Scenario.fields()[name].metadata:
         lo = getattr(m, "ge", None) if getattr(m, "ge", None) is not None else lo
         hi = getattr(m, "le", None) if getattr(m, "le", None) is not None else hi
     return lo, hi
 
 
-NUMERIC = [n for n in FIELDS if Scenario.model_fields[n].annotation in (int, float)]
+NUMERIC = [n for n in FIELDS if Scenario.fields()[n].annotation in (int, float)]
 
 
 @FUZZ

@@ -437,7 +437,7 @@ def test_the_reliability_page_gives_every_fields_declared_range():
     from typing import get_args
 
     text = DOC.read_text()
-    for name, info in Scenario.model_fields.items():
+    for name, info in Scenario.fields().items():
         lo = hi = None
         lb = rb = ""
         for m in info.metadata:

@@ -152,5 +152,5 @@ def test_banner_first_terms_defined_and_units_shown(tmp_path: Path):
     assert "| Resumed | True |" in text and "| Sessions | 2 |" in text
     assert "| Symbol | Parameter | Value | Unit | Meaning |" in text
     assert "| d_I | flag_threshold | 5 | m |" in text
-    assert set(UNITS) == set(Scenario.model_fields)  # every field has a unit entry
+    assert set(UNITS) == set(Scenario.fields())  # every field has a unit entry
     assert 'class="banner"' in html.read_text(encoding="utf-8")

@@ -51,7 +51,7 @@ def test_bad_fields_name_themselves(kw, field):
 
 
 def test_every_field_documents_its_meaning():
-    for name, info in Scenario.model_fields.items():
+    for name, info in Scenario.fields().items():
         assert info.description, name
 
 

@@ -60,7 +60,7 @@ def _symbol(field: str) -> str | None:
     """The paper's symbol of a Scenario field (``update_prob`` → ``P_u``), if it has one."""
     from crnsim.scenario import Scenario
 
-    info = Scenario.model_fields.get(field)
+    info = Scenario.fields().get(field)
     if info is None or not info.description:
         return None
     head, sep, _ = info.description.partition(",")

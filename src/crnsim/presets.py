@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from crnsim.model.presets import PRESETS
 from crnsim.scenario import Scenario
 
 
@@ -24,19 +25,8 @@ class SuiteScenario:
         return Scenario(**self.changes)
 
 
-#: The standard suite (docs/policies.md): the paper's defaults (Table I, C = 5, 2,000 CPIs)
-#: with one change each.
+#: The standard suite (docs/policies.md): the presets, the paper's defaults (Table I, C = 5,
+#: 2,000 CPIs) with one change each (:mod:`crnsim.model.presets`).
 SUITE: dict[str, SuiteScenario] = {
-    s.name: s
-    for s in (
-        SuiteScenario("paper", {}, "the paper's setting"),
-        SuiteScenario("tight", {"capacity": 2}, "severe bandwidth limit"),
-        SuiteScenario("maneuvering", {"turn_prob": 0.05}, "frequent turns"),
-        SuiteScenario("dense", {"birth_rate": 0.3}, "many targets"),
-        SuiteScenario("sparse", {"observe_prob": 0.1}, "few nodes see each target"),
-        SuiteScenario(
-            "large", {"n_nodes": 60, "capacity": 10, "birth_rate": 0.4}, "a larger network"
-        ),
-        SuiteScenario("poor-sensors", {"variance_scale": 10.0}, "noisy nodes"),
-    )
+    name: SuiteScenario(name, changes, stresses) for name, (changes, stresses) in PRESETS.items()
 }

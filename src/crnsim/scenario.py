@@ -1,11 +1,20 @@
 """The scenario: an immutable, validated configuration of one experiment.
 
-Defaults are the paper's Table I and docs/model.md. Every field's doc names the paper's symbol
-and unit, so readers of the paper can map one to the other (see ``docs/model.md``).
+A scenario is the run-wide settings (the network's size, the update schedule, the AoI
+weights, the metric, time) and one *component* of each family (targets, sensing, noise,
+filter, association, fusion, capacity, channel; :mod:`crnsim.model`). Defaults are the
+paper's Table I and docs/model.md; every option's doc names the paper's symbol and unit.
 
-Types are strict: a bool is not an integer, a string is not a number, a float is not an
-integer (NumPy scalars are taken as the Python numbers they hold). Every field has a range,
-finite and bounded so that no run overflows (``docs/reliability.md``); what a scenario costs
+Build one with keyword arguments, in any of three spellings (docs/components.md)::
+
+    Scenario(capacity=2)                                  # the flat names of crnsim 0.1
+    Scenario(sensing={"kind": "disk", "coverage": 0.1})   # a section (a TOML table)
+    Scenario(**{"sensing.coverage": 0.1})                 # a dotted key (a sweep grid's)
+
+from a TOML file (:meth:`from_toml`), from a preset (:meth:`preset`), or by copying with
+changes (:meth:`replace`). Types are strict: a bool is not an integer, a string is not a
+number, a float is not an integer (NumPy scalars are taken as the Python numbers they hold).
+Every option has a range, finite and bounded so that no run overflows; what a scenario costs
 as a whole is checked by :func:`crnsim.limits.check_memory` before it runs.
 """
 
@@ -17,122 +26,65 @@ from pathlib import Path
 from typing import Any, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic.fields import FieldInfo
 
 from crnsim.errors import ConfigError
+from crnsim.model import presets as _presets
+from crnsim.model.base import kind_of
+from crnsim.model.noise import InverseGammaNoise
+from crnsim.model.sections import (
+    FAMILY_NAMES,
+    LEGACY,
+    Components,
+    build_components,
+    field_info,
+    flat_items,
+    merged,
+)
+from crnsim.model.sensing import PaperSensing
+from crnsim.model.targets import MAX_MEAN_TARGETS, PaperTargets
 
-#: Largest mean number of live targets N̄ = p_s / p_r a scenario may ask for.
-MAX_MEAN_TARGETS = 1e7
+__all__ = ["MAX_MEAN_TARGETS", "Scenario", "read_toml"]
+
+#: The flat names, in the order of crnsim 0.1's fields (a scenario's :meth:`~Scenario.to_dict`
+#: order; a family whose component the flat names cannot say is spelled dotted, in the place
+#: of its first flat name, or at the end).
+FLAT_ORDER: tuple[str, ...] = (
+    "n_nodes", "capacity", "birth_rate", "retire_prob", "turn_prob", "region_size",
+    "speed_min", "speed_max", "initial_scene", "retire_on_exit", "observe_prob",
+    "variance_shape", "variance_scale", "process_noise", "flag_threshold", "flag_hold",
+    "track_timeout", "timeout_unit", "report_variance", "update_prob", "fusion", "age_unit",
+    "between_updates", "alpha", "beta", "gamma", "gospa_cutoff", "gospa_order", "n_cpi", "dt",
+)  # fmt: skip
 
 
 class Scenario(BaseModel):
     """One experiment's network, targets and fusion center; immutable.
 
-    Build one with keyword arguments (``Scenario(capacity=2)``), from a TOML file
-    (:meth:`from_toml`) or by copying with changes (:meth:`replace`). Validation happens here,
-    once: a bad field raises :class:`crnsim.ConfigError` naming it.
+    Validation happens here, once: a bad field raises :class:`crnsim.ConfigError` naming it
+    as it was written (``field 'sensing.coverage': ...``). The components are
+    ``scenario.components.<family>``; the flat names of crnsim 0.1 (``capacity``,
+    ``observe_prob``, ...) read the paper components' options.
     """
 
     model_config = ConfigDict(
-        frozen=True, extra="forbid", validate_default=True, allow_inf_nan=False, strict=True
+        frozen=True,
+        extra="forbid",
+        validate_default=True,
+        allow_inf_nan=False,
+        strict=True,
+        arbitrary_types_allowed=True,
     )
 
     # --- network --------------------------------------------------------------------------
     n_nodes: int = Field(15, ge=1, le=10_000, description="M, number of radar nodes.")
-    capacity: int = Field(
-        5,
-        ge=1,
-        le=10_000,
-        description="C, nodes polled per update period; C >= M is full feedback.",
-    )
-
-    # --- targets --------------------------------------------------------------------------
-    birth_rate: float = Field(
-        0.1, ge=0.0, le=10_000.0, description="p_s, mean number of new targets per CPI (Poisson)."
-    )
-    retire_prob: float = Field(
-        0.005, ge=1e-9, le=1.0, description="p_r, probability per CPI that a target retires."
-    )
-    turn_prob: float = Field(
-        0.01, ge=0.0, le=1.0, description="p_t (p_v), probability per CPI of a new velocity."
-    )
-    region_size: float = Field(
-        1000.0,
-        gt=0.0,
-        le=1e9,
-        description="L, side of the square region [0, L]^2 where births appear (m).",
-    )
-    speed_min: float = Field(1.0, ge=0.0, le=1e6, description="v_min, lowest target speed (m/s).")
-    speed_max: float = Field(5.0, ge=0.0, le=1e6, description="v_max, highest target speed (m/s).")
-    initial_scene: Literal["steady", "empty"] = Field(
-        "steady",
-        description="'steady': start with Poisson(N̄ = p_s/p_r) targets; "
-        "'empty': start with none (shows the start-up spike).",
-    )
-    retire_on_exit: bool = Field(
-        False, description="Retire a target when it leaves [0, L]^2 (default: it keeps flying)."
-    )
-
-    # --- nodes ----------------------------------------------------------------------------
-    observe_prob: float = Field(
-        0.2, ge=0.0, le=1.0, description="p_o, probability that a node can see a new target."
-    )
-    variance_shape: float = Field(
-        2.0, ge=0.1, le=1e6, description="a, shape of the inverse-gamma measurement variance σ_kj."
-    )
-    variance_scale: float = Field(
-        1.0,
-        ge=1e-12,
-        le=1e12,
-        description="b, scale of the inverse-gamma measurement variance σ_kj (m²).",
-    )
-    process_noise: float = Field(
-        0.05, ge=0.0, le=1e6, description="q, constant-velocity process-noise intensity (m²/s⁴)."
-    )
-    flag_threshold: float = Field(
-        5.0, ge=0.0, le=1e12, description="d_I, innovation that makes a CPI interesting (m)."
-    )
-    flag_hold: int = Field(
-        10,
-        ge=1,
-        le=10_000_000,
-        description="a_max, CPIs a raised flag A_k is held without a new event.",
-    )
-    track_timeout: int = Field(
-        3,
-        ge=1,
-        le=10_000_000,
-        description="τ, missed measurements after which a node retires a track.",
-    )
-    timeout_unit: Literal["cpi", "update"] = Field(
-        "cpi",
-        description="Unit of τ: consecutive CPIs without a measurement (default), or update "
-        "periods since the last measurement (the paper's wording).",
-    )
-    report_variance: Literal["measurement", "filter"] = Field(
-        "measurement",
-        description="Variance a node reports per track: σ_kj (default) or the filter's "
-        "per-axis position variance.",
-    )
-
-    # --- fusion center --------------------------------------------------------------------
     update_prob: float = Field(
         0.25, ge=0.0, le=1.0, description="P_u, probability per CPI of an FC update period."
-    )
-    fusion: Literal["mean", "information", "covariance-intersection"] = Field(
-        "mean",
-        description="How the FC fuses reports of one track: simple average (paper), "
-        "information-weighted, or covariance intersection.",
     )
     age_unit: Literal["update", "cpi"] = Field(
         "update", description="Unit of the track age Δ_j: update periods (default) or CPIs."
     )
-    between_updates: Literal["hold", "predict"] = Field(
-        "hold",
-        description="FC estimate between updates: hold the last fused state (default) or "
-        "predict it forward with the constant-velocity model.",
-    )
-
     # --- track-sensitive AoI weights --------------------------------------------------------
     alpha: float = Field(
         0.01, ge=-1e6, le=1e6, description="α, weight discount for a node without a flag."
@@ -161,38 +113,136 @@ class Scenario(BaseModel):
         1.0, ge=1e-6, le=1e6, description="CPI duration (s): a target moves speed·dt per CPI."
     )
 
-    @model_validator(mode="before")
-    @classmethod
-    def _numpy_scalars(cls, data: Any) -> Any:
-        """NumPy scalars as the Python numbers they hold (np.bool_ stays a bool)."""
-        if isinstance(data, dict):
-            return {k: v.item() if isinstance(v, np.generic) else v for k, v in data.items()}
-        return data
-
-    @model_validator(mode="after")
-    def _check_speeds(self) -> Scenario:
-        if self.speed_min > self.speed_max:
-            raise ValueError(
-                f"speed_min ({self.speed_min}) must not exceed speed_max ({self.speed_max})"
-            )
-        if self.mean_targets > MAX_MEAN_TARGETS:
-            raise ValueError(
-                f"birth_rate / retire_prob = {self.mean_targets:.3g} mean live targets, more "
-                f"than {MAX_MEAN_TARGETS:.0e}"
-            )
-        return self
+    # --- the components ---------------------------------------------------------------------
+    components: Components = Field(
+        default_factory=lambda: _DEFAULT,
+        description="One component of each family (crnsim.model).",
+    )
 
     def __init__(self, **data: Any) -> None:
+        run, parts = _split(data)
         try:
-            super().__init__(**data)
+            super().__init__(**run, components=build_components(parts) if parts else _DEFAULT)
         except ValidationError as exc:
             raise ConfigError(_one_line(exc)) from None
+
+    # --- the flat names of crnsim 0.1 (options of the paper's components) -------------------
+    def _option(self, name: str) -> Any:
+        family, option = LEGACY[name]
+        comp = self.components.get(family)
+        if option == "kind":
+            return type(comp).kind
+        if option not in type(comp).model_fields:
+            raise ConfigError(
+                f"Scenario.{name}: the {family} kind {comp.spec()!r} has no option {option!r}"
+            )
+        return getattr(comp, option)
+
+    @property
+    def capacity(self) -> int:
+        """C, the most nodes polled in an update period (``capacity.c`` when fixed)."""
+        return self.components.capacity.peak
+
+    @property
+    def birth_rate(self) -> float:
+        """p_s, mean number of new targets per CPI (``targets.birth_rate``)."""
+        return float(self._option("birth_rate"))
+
+    @property
+    def retire_prob(self) -> float:
+        """p_r, probability per CPI that a target retires (``targets.retire_prob``)."""
+        return float(self._option("retire_prob"))
+
+    @property
+    def turn_prob(self) -> float:
+        """p_t, probability per CPI of a new velocity (``targets.turn_prob``)."""
+        return float(self._option("turn_prob"))
+
+    @property
+    def region_size(self) -> float:
+        """L, side of the square region (m) (``targets.region_size``)."""
+        return float(self._option("region_size"))
+
+    @property
+    def speed_min(self) -> float:
+        """v_min (m/s) (``targets.speed_min``)."""
+        return float(self._option("speed_min"))
+
+    @property
+    def speed_max(self) -> float:
+        """v_max (m/s) (``targets.speed_max``)."""
+        return float(self._option("speed_max"))
+
+    @property
+    def initial_scene(self) -> str:
+        """'steady' or 'empty' (``targets.initial_scene``)."""
+        return str(self._option("initial_scene"))
+
+    @property
+    def retire_on_exit(self) -> bool:
+        """Retire a target when it leaves the region (``targets.retire_on_exit``)."""
+        return bool(self._option("retire_on_exit"))
+
+    @property
+    def observe_prob(self) -> float:
+        """p_o, probability that a node can see a new target (``sensing.observe_prob``)."""
+        return float(self._option("observe_prob"))
+
+    @property
+    def variance_shape(self) -> float:
+        """a, inverse-gamma shape of σ_kj (``noise.shape``)."""
+        return float(self._option("variance_shape"))
+
+    @property
+    def variance_scale(self) -> float:
+        """b, inverse-gamma scale of σ_kj (m²) (``noise.scale``)."""
+        return float(self._option("variance_scale"))
+
+    @property
+    def process_noise(self) -> float:
+        """q, process-noise intensity (m²/s⁴) (``filter.process_noise``)."""
+        return float(self._option("process_noise"))
+
+    @property
+    def flag_threshold(self) -> float:
+        """d_I, innovation that makes a CPI interesting (m) (``filter.flag_threshold``)."""
+        return float(self._option("flag_threshold"))
+
+    @property
+    def flag_hold(self) -> int:
+        """a_max, CPIs a raised flag is held (``filter.flag_hold``)."""
+        return int(self._option("flag_hold"))
+
+    @property
+    def track_timeout(self) -> int:
+        """τ, missed measurements after which a node retires a track (``filter.track_timeout``)."""
+        return int(self._option("track_timeout"))
+
+    @property
+    def timeout_unit(self) -> str:
+        """Unit of τ: 'cpi' or 'update' (``filter.timeout_unit``)."""
+        return str(self._option("timeout_unit"))
+
+    @property
+    def report_variance(self) -> str:
+        """'measurement' or 'filter' (``fusion.report_variance``)."""
+        return str(self._option("report_variance"))
+
+    @property
+    def fusion(self) -> str:
+        """The fusion rule's kind: 'mean', 'information' or 'covariance-intersection'."""
+        return str(self._option("fusion"))
+
+    @property
+    def between_updates(self) -> str:
+        """'hold' or 'predict' (``fusion.between_updates``)."""
+        return str(self._option("between_updates"))
 
     # --- derived quantities -----------------------------------------------------------------
     @property
     def mean_targets(self) -> float:
-        """N̄ = p_s / p_r, the steady-state mean number of live targets."""
-        return self.birth_rate / self.retire_prob
+        """N̄, the steady-state mean number of live targets (p_s / p_r for the paper's)."""
+        return self.components.targets.mean_targets
 
     @property
     def unobservable_floor(self) -> float:
@@ -209,10 +259,105 @@ class Scenario(BaseModel):
         """min(C, M), the number of nodes selected per update period."""
         return min(self.capacity, self.n_nodes)
 
+    @property
+    def is_paper_model(self) -> bool:
+        """Whether every component is the paper's kind (its options may differ)."""
+        return all(type(c) is type(_DEFAULT.get(n)) for n, c in self.components.items())
+
+    # --- the flat form ------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting as a key :class:`Scenario` takes, in crnsim 0.1's field order: the
+        flat names where they say a component whole, ``family.kind`` and dotted options
+        where they do not. ``Scenario(**sc.to_dict()) == sc``."""
+        comps = {name: flat_items(name, c) for name, c in self.components.items()}
+        placed: set[str] = set()
+        out: dict[str, Any] = {}
+        for key in FLAT_ORDER:
+            if key in type(self).model_fields:
+                out[key] = getattr(self, key)
+                continue
+            name = LEGACY[key][0]
+            items = comps[name]
+            if key in items:
+                out[key] = items[key]
+            elif name not in placed:
+                out |= items
+            placed.add(name)
+        for name in FAMILY_NAMES:
+            if name not in placed:
+                out |= {k: v for k, v in comps[name].items() if "." in k}
+        return out
+
+    def model_dump(self, **_: Any) -> dict[str, Any]:
+        """The flat form, :meth:`to_dict` (a pydantic dump would nest the components)."""
+        return self.to_dict()
+
+    def get(self, key: str) -> Any:
+        """The value of a flat name (``"capacity"``), a dotted option (``"sensing.coverage"``)
+        or a kind (``"sensing.kind"``)."""
+        if key in type(self).model_fields and key != "components":
+            return getattr(self, key)
+        if key in LEGACY:
+            return self._option(key)
+        name, _, option = key.partition(".")
+        if name not in FAMILY_NAMES:
+            raise ConfigError(f"field {key!r}: unknown field")
+        comp = self.components.get(name)
+        if option == "kind":
+            return kind_of(type(comp))
+        if option not in type(comp).model_fields:
+            raise ConfigError(f"field {key!r}: not an option of {name} kind {comp.spec()!r}")
+        return getattr(comp, option)
+
+    @classmethod
+    def fields(cls) -> dict[str, FieldInfo]:
+        """Every flat name with its description, type and default, in field order."""
+        own = cls.model_fields
+        return {k: own[k] if k in own else field_info(k) for k in FLAT_ORDER}  # type: ignore[misc]
+
+    @classmethod
+    def accepts(cls, key: str) -> bool:
+        """Whether ``key`` names a setting: a run-wide field, a flat name, a family (a whole
+        section) or a dotted key of a family (its options are checked when it is set)."""
+        if key in cls.model_fields:
+            return key != "components"
+        name, _, option = key.partition(".")
+        return key in LEGACY or key in FAMILY_NAMES or (name in FAMILY_NAMES and bool(option))
+
+    @classmethod
+    def field_info_of(cls, key: str) -> FieldInfo | None:
+        """The description, type and default of a key, for the paper's kinds."""
+        if key in cls.model_fields and key != "components":
+            return cls.model_fields[key]
+        return field_info(key)
+
+    def field_info(self, key: str) -> FieldInfo | None:
+        """The description, type and default of a key of this scenario (None if unknown)."""
+        if key in type(self).model_fields and key != "components":
+            return type(self).model_fields[key]
+        return field_info(key, self.components)
+
     # --- construction helpers ---------------------------------------------------------------
     def replace(self, **changes: Any) -> Scenario:
-        """A validated copy with ``changes`` applied."""
-        return Scenario(**{**self.model_dump(), **changes})
+        """A validated copy with ``changes`` applied.
+
+        A change of a family's kind (``sensing="disk"``, ``**{"sensing.kind": "disk"}``)
+        starts that family from the new kind's defaults; an option alone
+        (``observe_prob=0.3``, ``**{"sensing.observe_prob": 0.3}``) changes only it.
+        """
+        run, parts = _split(changes)
+        base = {k: v for k, v in self.to_dict().items() if k in type(self).model_fields}
+        comps = build_components(parts, self.components) if parts else self.components
+        try:
+            return type(self)._built({**base, **run}, comps)
+        except ValidationError as exc:
+            raise ConfigError(_one_line(exc)) from None
+
+    @classmethod
+    def _built(cls, run: dict[str, Any], comps: Components) -> Scenario:
+        new = cls.__new__(cls)
+        BaseModel.__init__(new, **run, components=comps)
+        return new
 
     def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> Self:
         """A copy; with ``update``, a validated one (as :meth:`replace`): pydantic's own
@@ -224,9 +369,9 @@ class Scenario(BaseModel):
                 f"Scenario.model_copy: argument 'update' must be a mapping of Scenario fields, "
                 f"got {type(update).__name__}"
             )
-        return type(self)(**{**self.model_dump(), **update})
+        return self.replace(**update)  # type: ignore[return-value]
 
-    @classmethod
+    @classmethod  # type: ignore[no-redef]
     def model_construct(  # type: ignore[override]
         cls, _fields_set: set[str] | None = None, **values: Any
     ) -> Self:
@@ -234,8 +379,26 @@ class Scenario(BaseModel):
         return cls(**values)
 
     @classmethod
+    def model_validate(cls, obj: Any, **_: Any) -> Self:
+        """A validated Scenario from a mapping of the keys :class:`Scenario` takes."""
+        if isinstance(obj, cls):
+            return obj
+        if not isinstance(obj, Mapping):
+            raise ConfigError(f"a scenario is a mapping of fields, got {type(obj).__name__}")
+        return cls(**obj)
+
+    @classmethod
+    def preset(cls, name: str, **changes: Any) -> Scenario:
+        """The named scenario ``name`` (``"paper"``, the default; see
+        :func:`crnsim.model.presets.names`), with ``changes``."""
+        return cls(**{**_presets.changes(name), **changes})
+
+    @classmethod
     def from_toml(cls, path: str | Path, **overrides: Any) -> Scenario:
-        """Read a scenario from a TOML file whose keys are Scenario fields.
+        """Read a scenario from a TOML file: run-wide keys and flat names at the top,
+        one table per component family (``[sensing]`` with ``kind`` and its options),
+        dotted keys (``"sensing.coverage" = 0.1``) and ``preset = "NAME"`` (the base the
+        file changes).
 
         A ``[scenario]`` table is accepted as well as top-level keys. ``overrides`` win over
         the file. Raises :class:`ConfigError` naming the file on any problem.
@@ -247,9 +410,45 @@ class Scenario(BaseModel):
                 raise ConfigError(f"{path}: unknown top-level key {sorted(extra)[0]!r}")
             data = data["scenario"]
         try:
-            return cls(**{**data, **overrides})
+            return cls.from_mapping(data, **overrides)
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> Scenario:
+        """A scenario from a file's table: its keys, on the base its ``preset`` names."""
+        data = dict(data)
+        preset = data.pop("preset", None)
+        if preset is not None and not isinstance(preset, str):
+            raise ConfigError(f"field 'preset': must be a preset name, got {preset!r}")
+        base = _presets.changes(preset) if preset is not None else {}
+        return cls(**merged(base, data, overrides))
+
+
+def _split(data: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The run-wide fields and the component keys of a constructor's arguments (NumPy scalars
+    as the Python numbers they hold)."""
+    run: dict[str, Any] = {}
+    parts: dict[str, Any] = {}
+    own = Scenario.model_fields
+    for key, value in data.items():
+        if isinstance(value, np.generic):
+            value = value.item()
+        if key == "components":
+            if not isinstance(value, Components):
+                raise ConfigError("field 'components': set a family by its own name")
+            parts |= dict(value.items())
+        elif key in own:
+            run[key] = value
+        else:
+            parts[key] = value
+    return run, parts
+
+
+_DEFAULT: Components = build_components({})
+assert isinstance(_DEFAULT.targets, PaperTargets)
+assert isinstance(_DEFAULT.sensing, PaperSensing)
+assert isinstance(_DEFAULT.noise, InverseGammaNoise)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -282,11 +481,6 @@ def _one_line(exc: ValidationError) -> str:
             shown = shown[:37] + "..."
         msg = f"{msg}, got {type(given).__name__} {shown}"
     text = f"field {loc!r}: {msg}" if loc else msg
-    if not loc:
-        for name in ("speed_min", "birth_rate"):
-            if name in msg:
-                text = f"field {name!r}: {msg}"
-                break
     more = len(exc.errors()) - 1
     if more:
         text += f" (and {more} more)"

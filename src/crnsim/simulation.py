@@ -209,8 +209,9 @@ def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
     return scenario, pol
 
 
-#: Scenario fields that only the fusion center, the policy and the metrics read; every other
-#: field shapes the policy-independent network (truth, schedule, nodes).
+#: Scenario fields that only the fusion center, the policy and the metrics read, with the
+#: component families of the FC (:data:`FC_FAMILIES`); every other field shapes the
+#: policy-independent network (truth, schedule, nodes).
 FC_FIELDS = frozenset(
     {
         "capacity",
@@ -227,10 +228,19 @@ FC_FIELDS = frozenset(
 )
 
 
+#: The component families only the fusion center reads (their dotted keys are FC fields).
+FC_FAMILIES = frozenset({"fusion", "capacity", "channel"})
+
+
 def network_key(scenario: Scenario) -> tuple[Any, ...]:
-    """What determines a scenario's network: every field but :data:`FC_FIELDS`."""
+    """What determines a scenario's network: every field but :data:`FC_FIELDS` and the
+    dotted keys of :data:`FC_FAMILIES`."""
     return tuple(
-        sorted((k, repr(v)) for k, v in scenario.model_dump().items() if k not in FC_FIELDS)
+        sorted(
+            (k, repr(v))
+            for k, v in scenario.to_dict().items()
+            if k not in FC_FIELDS and k.partition(".")[0] not in FC_FAMILIES
+        )
     )
 
 

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 from collections import namedtuple
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
 from crnsim.engine.jit import njit
+from crnsim.errors import UserCodeError, qualified_name, raise_user_error
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -50,9 +52,11 @@ class TargetHistory:
     retired : (N,) int
         CPI in which it retired (``last + 1``); ``n_cpi`` if it outlived the run.
     visible : (N, M) bool
-        Whether node k can see target j (drawn at birth with probability p_o).
+        Whether node k can see target j, for its whole life (the sensing component's
+        :meth:`~crnsim.model.sensing.Sensing.visible`; the paper's: probability p_o).
     variance : (N, M) float
-        σ_kj, per-axis measurement variance (m²), InverseGamma(a, b), drawn at birth.
+        σ_kj, per-axis measurement variance (m²) (the noise component's
+        :meth:`~crnsim.model.noise.Noise.variance`; the paper's: InverseGamma(a, b)).
     rows_start : (N,) int
         First row of each target in the row arrays.
     position, velocity : (R, 2) float
@@ -141,9 +145,8 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     n = born.size
     start_pos = rng.uniform(0.0, sc.region_size, (n, 2))
     start_vel = _draw_velocity(rng, n, sc)
-    visible = rng.random((n, m)) < sc.observe_prob
-    # InverseGamma(a, scale b) is b / Gamma(a, 1).
-    variance = sc.variance_scale / rng.gamma(sc.variance_shape, 1.0, (n, m))
+    visible = _drawn(sc.components.sensing, "visible", rng, start_pos, m)
+    variance = _drawn(sc.components.noise, "variance", rng, start_pos, m)
     # Number of scene steps (move-turn-retire) a target takes until its retirement, the
     # first success of a Bernoulli(p_r) per step; the initial scene steps from CPI 0, a
     # target born in CPI b from CPI b + 1.
@@ -190,6 +193,50 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
         position=position,
         velocity=velocity,
     )
+
+
+#: The spawn key that makes a component's own stream out of the scene stream's seed (far from
+#: any child a run spawns).
+_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1}
+
+
+def _own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:
+    """A component's own stream: a child of the scene stream's seed, so that its draws move
+    no other draw of the run (the scene stream itself is not advanced)."""
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):  # pragma: no cover - default_rng's always is
+        raise TypeError("the scene stream must come from a SeedSequence")
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, _OWN_STREAM[family]))
+    return np.random.default_rng(child)
+
+
+def _drawn(comp: Any, method: str, rng: np.random.Generator, position: FloatArray, m: int) -> Any:
+    """``comp.method(stream, position, m)``, checked: an (N, M) array of the family's type.
+
+    The paper's components draw from the scene stream at the place the paper's run does;
+    any other from a stream of its own. A user's error is named
+    (:class:`~crnsim.errors.UserCodeError`); a wrong answer is a one-line ``UserCodeError``.
+    """
+    stream = rng if comp.stream == "scene" else _own_stream(rng, comp.family)
+    try:
+        out = getattr(comp, method)(stream, position.copy(), m)
+    except BaseException as exc:
+        raise_user_error(exc, comp, method)
+    n = position.shape[0]
+    where = f"{qualified_name(comp)}.{method}"
+    arr = np.asarray(out)
+    if arr.shape != (n, m):
+        raise UserCodeError(f"{where} returned shape {arr.shape}, expected ({n}, {m})")
+    if method == "visible":
+        if arr.dtype != np.bool_:
+            raise UserCodeError(f"{where} returned dtype {arr.dtype}, expected bool")
+        return np.array(arr, dtype=np.bool_)
+    if arr.dtype.kind not in "fiu":
+        raise UserCodeError(f"{where} returned dtype {arr.dtype}, expected float")
+    arr = np.array(arr, dtype=np.float64)
+    if not (np.isfinite(arr).all() and (arr > 0).all()):
+        raise UserCodeError(f"{where} returned a variance that is not finite and positive")
+    return arr
 
 
 @njit

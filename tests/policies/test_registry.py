@@ -26,7 +26,7 @@ from crnsim.policies import (
     registry,
     resolve,
 )
-from crnsim.policies.registry import format_value, parse_value
+from crnsim.specs import format_value, parse_value
 from tests.policies import user_policies
 
 

@@ -37,7 +37,7 @@ from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its ol
 from crnsim.limits import MAX_SEED, check_seed
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
-from crnsim.simulation import FC_FIELDS
+from crnsim.simulation import network_key
 
 #: Error thresholds (m) at which per-run ECDFs are stored: 0 to 60 m by 0.25 m.
 THRESHOLDS = np.round(np.arange(0.0, 60.0 + 1e-9, 0.25), 2)
@@ -345,11 +345,10 @@ class Tasks(Sequence[Task]):
 
 def make_tasks(grid: Grid) -> Tasks:
     """Tasks of a grid, made lazily: combos grouped by their network (fields other than
-    FC_FIELDS), one task per (network, run)."""
-    groups: dict[str, list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
+    ``FC_FIELDS``; :func:`crnsim.simulation.network_key`), one task per (network, run)."""
+    groups: dict[tuple[Any, ...], list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
     for i, policy in grid.combos():
-        sc = grid.scenario(i).model_dump()
-        key = json.dumps({k: v for k, v in sc.items() if k not in FC_FIELDS}, sort_keys=True)
+        key = network_key(grid.scenario(i))
         groups.setdefault(key, []).append((i, grid.points[i], label(policy), policy))
     members = [tuple(m) for m in groups.values()]
     return Tasks(members, runs=grid.runs, seed=grid.seed, base=grid.base.model_dump())
@@ -393,7 +392,7 @@ def load_sweep(path: str | Path) -> Grid:
             raise bad(f"field {name!r}: must be a table")
     size = 1
     for key, values in grid.items():
-        if key not in Scenario.model_fields:
+        if not isinstance(key, str) or not Scenario.accepts(key):
             raise bad(f"field 'grid.{key}': unknown Scenario field")
         if key in scenario:
             raise bad(f"field 'grid.{key}': also fixed in [scenario]")
@@ -425,7 +424,7 @@ def load_sweep(path: str | Path) -> Grid:
             sc = base.replace(**point)
         except ConfigError as exc:
             raise bad(str(exc).replace("field '", "field 'grid.", 1)) from None
-        points.append({k: getattr(sc, k) for k in keys})  # 2 of a float field is 2.0
+        points.append({k: sc.get(k) for k in keys})  # 2 of a float field is 2.0
     policy_keys: dict[str, str] = {}
     for spec in policies:
         try:
@@ -447,6 +446,7 @@ def _kind(value: Any, key: str) -> str:
     """The type of a grid value, for the mixed-types check (an int is a float of a float
     field)."""
     if isinstance(value, int) and not isinstance(value, bool):
-        annotation = Scenario.model_fields[key].annotation
+        info = Scenario.fields().get(key) or Scenario.field_info_of(key)
+        annotation = info.annotation if info is not None else int
         return "float" if annotation is float else "int"
     return type(value).__name__

@@ -81,7 +81,7 @@ def scenario_table(sc: Scenario) -> pd.DataFrame:
     """The scenario for the report: ``Symbol``, ``Parameter`` (field), ``Value``, ``Unit``,
     ``Meaning`` (the field's description, without its symbol)."""
     rows = []
-    for name, info in Scenario.model_fields.items():
+    for name, info in Scenario.fields().items():
         desc = (info.description or "").strip()
         head, _, rest = desc.partition(", ")
         symbolic = bool(rest) and len(head) <= 12 and " " not in head.replace(" (p_v)", "")
@@ -117,7 +117,7 @@ def changes_from_paper(policies: Sequence[str], base: Scenario, *, quick: bool =
     paper = Scenario(n_cpi=base.n_cpi) if quick else Scenario()
     fields = [
         f"{name} = {getattr(base, name)!r} (paper: {getattr(paper, name)!r})"
-        for name in Scenario.model_fields
+        for name in Scenario.fields()
         if name != "capacity" and getattr(base, name) != getattr(paper, name)
     ]
     if fields:

@@ -21,7 +21,8 @@ import numpy.typing as npt
 
 from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.errors import ConfigError, PolicyError
-from crnsim.policies.registry import format_value, registered_name
+from crnsim.policies.registry import registered_name
+from crnsim.specs import format_value
 
 if TYPE_CHECKING:
     from crnsim.scenario import Scenario

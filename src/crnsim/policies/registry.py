@@ -45,12 +45,12 @@ from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from crnsim.errors import ConfigError, is_ours, raise_user_error
+from crnsim.specs import parse_value
 
 #: The entry-point group third-party packages register their policies in.
 ENTRY_POINT_GROUP = "crnsim.policies"
 
 _NAME = re.compile(r"^[a-z][a-z0-9_-]*$")
-_INT = re.compile(r"^[+-]?\d+$")
 
 
 @dataclass(frozen=True)
@@ -172,33 +172,6 @@ def registered_name(factory: object) -> str | None:
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-
-
-def parse_value(text: str) -> Any:
-    """An option value: ``true``/``false``, an int, a float, a quoted or bare string."""
-    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
-        return text[1:-1]
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    if _INT.match(text):
-        return int(text)
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
-def format_value(value: Any) -> str:
-    """The spec text of an option value; :func:`parse_value` reads it back."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float) and value.is_integer() and abs(value) < 2**53:
-        return str(int(value))
-    if isinstance(value, str):
-        plain = value and not set(value) & set(",=:'\" ") and parse_value(value) == value
-        return value if plain else repr(value)
-    return repr(value)
 
 
 @dataclass(frozen=True)

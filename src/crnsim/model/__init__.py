@@ -1,0 +1,76 @@
+"""The network's replaceable parts: one family of components each (docs/components.md).
+
+=============  =========================================  ==================  ======
+family         what it decides                            paper's kind        open
+=============  =========================================  ==================  ======
+targets        how targets are born, move and retire      ``paper``           no
+sensing        which node can see which target            ``paper``           yes
+noise          each measurement's error                   ``inverse-gamma``   yes
+filter         the node's tracker                         ``kf``              no
+association    which measurement belongs to which track   ``truth``           no
+fusion         how the FC combines reports of one track   ``mean``            no
+capacity       how many reports the FC takes per period   ``fixed``           no
+channel        what happens to a report on its way        ``perfect``         no
+=============  =========================================  ==================  ======
+
+The selection policy is the ninth family; it has its own registry
+(:mod:`crnsim.policies`). A scenario holds one component of each family
+(``Scenario().components.sensing``); the paper's is each family's default.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from crnsim.model import (
+    association,
+    capacity,
+    channel,
+    filter,
+    fusion,
+    noise,
+    sensing,
+    targets,
+)
+from crnsim.model.base import Component
+from crnsim.model.registry import Family, families, family
+from crnsim.model.sections import Components, build_components
+
+_ = (targets, sensing, noise, filter, association, fusion, capacity, channel)  # in this order
+
+#: The family names, in the order a scenario lists them.
+FAMILY_NAMES: tuple[str, ...] = tuple(f.name for f in families())
+
+
+def register(family_name: str, cls: type[Component], *, replace: bool = False) -> type[Component]:
+    """Register the component class ``cls`` under its ``kind`` in ``family_name``.
+
+    Returns ``cls``. Raises :class:`~crnsim.ConfigError` for a class of another family, a
+    malformed or taken kind, or a family that takes only crnsim's own kinds.
+    """
+    return family(family_name).register(cls, replace=replace)
+
+
+def available(family_name: str) -> list[str]:
+    """The kinds of a family: registered ones first, then entry points."""
+    return family(family_name).available()
+
+
+def component(family_name: str, spec: Any) -> Component:
+    """The component a spec string (``"disk:coverage=0.1"``), a table (``{"kind": "disk"}``)
+    or a component object names, validated."""
+    return build_components({family_name: spec}).get(family_name)
+
+
+__all__ = [
+    "FAMILY_NAMES",
+    "Component",
+    "Components",
+    "Family",
+    "available",
+    "build_components",
+    "component",
+    "families",
+    "family",
+    "register",
+]

@@ -1,0 +1,62 @@
+"""The ``noise`` family: the error of each node's measurements of a target.
+
+``inverse-gamma``: each (node, target) pair measures with per-axis variance σ_kj ~
+InverseGamma(a, b), drawn at the target's birth. The family is open: a subclass of
+:class:`Noise` with a ``variance`` method runs in the engine (docs/components.md).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import Field
+
+from crnsim.model.base import Component
+from crnsim.model.registry import Family, add_family
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class Noise(Component):
+    """Base of the ``noise`` family: subclass it and define :meth:`variance`."""
+
+    family = "noise"
+
+    def variance(self, rng: np.random.Generator, position: FloatArray, n_nodes: int) -> FloatArray:
+        """Per-axis measurement variance σ_kj (m²) of each (target, node) pair.
+
+        Parameters are those of :meth:`crnsim.model.sensing.Sensing.visible`; returns an
+        (N, M) array of finite, positive variances.
+        """
+        raise NotImplementedError(f"{type(self).__qualname__} defines no variance()")
+
+
+class InverseGammaNoise(Noise):
+    """The paper's noise: σ_kj ~ InverseGamma(a, b) per (node, target) pair."""
+
+    kind = "inverse-gamma"
+    stream = "scene"
+    aliases: ClassVar[dict[str, str]] = {"shape": "variance_shape", "scale": "variance_scale"}
+
+    shape: float = Field(
+        2.0, ge=0.1, le=1e6, description="a, shape of the inverse-gamma measurement variance σ_kj."
+    )
+    scale: float = Field(
+        1.0,
+        ge=1e-12,
+        le=1e12,
+        description="b, scale of the inverse-gamma measurement variance σ_kj (m²).",
+    )
+
+    def variance(self, rng: np.random.Generator, position: FloatArray, n_nodes: int) -> FloatArray:
+        # InverseGamma(a, scale b) is b / Gamma(a, 1).
+        out: FloatArray = self.scale / rng.gamma(self.shape, 1.0, (position.shape[0], n_nodes))
+        return out
+
+
+FAMILY = add_family(
+    Family("noise", Noise, "inverse-gamma", open=True, summary="each measurement's error")
+)
+FAMILY.register(InverseGammaNoise)

@@ -1,0 +1,265 @@
+"""A scenario's components: built from sections, dotted keys and the flat names of 0.1.
+
+Three spellings set a component's options, and may be mixed as long as none is given twice:
+
+- a *section*: ``sensing = {"kind": "disk", "coverage": 0.1}`` (a TOML table), a spec string
+  ``sensing = "disk:coverage=0.1"``, or a component object;
+- a *dotted key*: ``"sensing.coverage" = 0.1``, ``"sensing.kind" = "disk"`` (what a sweep
+  grid varies);
+- a *flat name*: every scenario field of crnsim 0.1 that is an option of a paper component
+  (``observe_prob`` is ``sensing.observe_prob``, ``capacity`` is ``capacity.c``,
+  ``fusion = "information"`` is ``fusion.kind``).
+
+A section with a ``kind`` starts from that kind's defaults. Errors name the key as it was
+written (``field 'sensing.coverage': ...``, ``field 'capacity': ...``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, fields
+from typing import Any, Literal
+
+from pydantic.fields import FieldInfo
+
+from crnsim.errors import ConfigError
+from crnsim.model import association, capacity, channel, filter, fusion, noise, sensing, targets
+from crnsim.model.base import Component, kind_of
+from crnsim.model.registry import family
+
+
+@dataclass(frozen=True)
+class Components:
+    """One component of each family (docs/components.md)."""
+
+    targets: targets.Targets
+    sensing: sensing.Sensing
+    noise: noise.Noise
+    filter: filter.Filter
+    association: association.Association
+    fusion: fusion.Fusion
+    capacity: capacity.Capacity
+    channel: channel.Channel
+
+    def get(self, name: str) -> Component:
+        """The component of family ``name``."""
+        if name not in FAMILY_NAMES:
+            family(name)  # a one-line error naming the families
+        value: Component = getattr(self, name)
+        return value
+
+    def items(self) -> Iterator[tuple[str, Component]]:
+        for name in FAMILY_NAMES:
+            yield name, self.get(name)
+
+    def specs(self) -> dict[str, str]:
+        """Each family's component as a spec string (``{"sensing": "paper", ...}``)."""
+        return {name: comp.spec() for name, comp in self.items()}
+
+
+FAMILY_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Components))
+
+
+def _legacy() -> dict[str, tuple[str, str]]:
+    """Flat name → (family, option) for every option of a paper component."""
+    out: dict[str, tuple[str, str]] = {"fusion": ("fusion", "kind")}
+    for name in FAMILY_NAMES:
+        default = family(name).lookup(family(name).default)
+        for option in default.model_fields:
+            out[default.aliases.get(option, option)] = (name, option)
+    return out
+
+
+#: Flat name → (family, option); ``fusion`` names the fusion kind.
+LEGACY: dict[str, tuple[str, str]] = _legacy()
+
+#: The description of the flat name ``fusion`` (a kind, not an option).
+FUSION_KIND = FieldInfo(
+    annotation=Literal["mean", "information", "covariance-intersection"],
+    default="mean",
+    description="How the FC fuses reports of one track: simple average (paper), "
+    "information-weighted, or covariance intersection.",
+)
+
+
+def _is_section(name: str, value: Any) -> bool:
+    """Whether ``value`` under a family's own name is a whole section (not a flat option:
+    ``capacity = 2`` is ``capacity.c``)."""
+    if name not in LEGACY:
+        return True
+    return isinstance(value, Mapping | Component) or (name == "fusion" and isinstance(value, str))
+
+
+def _section(
+    name: str, value: Any
+) -> tuple[type[Component] | None, dict[str, Any], Component | None]:
+    """A section's class (None: the kind is not given), options and component object."""
+    fam = family(name)
+    if isinstance(value, Component):
+        if not isinstance(value, fam.base):
+            raise ConfigError(f"field {name!r}: a {value.family} component, not a {name} one")
+        return type(value), value.options(), value
+    if isinstance(value, str):
+        kind, options = fam.split(value)
+        return fam.lookup(kind), options, None
+    if isinstance(value, Mapping):
+        options = dict(value)
+        kind = options.pop("kind", None)
+        if kind is not None and not isinstance(kind, str):
+            raise ConfigError(f"field '{name}.kind': must be a string, got {kind!r}")
+        bad = next((k for k in options if not isinstance(k, str)), None)
+        if bad is not None:
+            raise ConfigError(f"field {name!r}: option names are strings, got {bad!r}")
+        return (fam.lookup(kind) if kind is not None else None), options, None
+    raise ConfigError(
+        f"field {name!r}: give a table with 'kind', a spec string or a component, "
+        f"got {type(value).__name__}"
+    )
+
+
+@contextmanager
+def _named(key: str) -> Iterator[None]:
+    """A ConfigError raised inside, with ``field 'key': `` in front if it names no field."""
+    try:
+        yield
+    except ConfigError as exc:
+        if str(exc).startswith("field "):
+            raise
+        raise ConfigError(f"field {key!r}: {exc}") from None
+
+
+def build_components(data: Mapping[str, Any], base: Components | None = None) -> Components:
+    """The components ``data`` sets (its keys: sections, dotted keys, flat names), each
+    family not set taken from ``base`` (default: the paper's)."""
+    whole: dict[str, tuple[Any, str]] = {}
+    given: dict[str, dict[str, tuple[Any, str]]] = {name: {} for name in FAMILY_NAMES}
+    for key, value in data.items():
+        if key in FAMILY_NAMES and _is_section(key, value):
+            whole[key] = (value, key)
+            continue
+        if key in LEGACY:
+            name, option = LEGACY[key]
+        else:
+            name, dot, option = key.partition(".")
+            if not dot or name not in FAMILY_NAMES:
+                raise ConfigError(f"field {key!r}: unknown field")
+            if not option:
+                raise ConfigError(f"field {key!r}: nothing after '.'")
+        if option in given[name]:
+            raise ConfigError(f"field {key!r}: also given as {given[name][option][1]!r}")
+        given[name][option] = (value, key)
+    built: dict[str, Any] = {}
+    for name in FAMILY_NAMES:
+        fam = family(name)
+        opts = given[name]
+        old = base.get(name) if base is not None else None
+        cls: type[Component] | None = None
+        options: dict[str, Any] = {}
+        obj = None
+        names = {o: k for o, (_, k) in opts.items()}
+        if name in whole:
+            with _named(name):
+                cls, options, obj = _section(name, whole[name][0])
+            names |= {o: f"{name}.{o}" for o in options}
+            for o in set(options) & set(opts):
+                raise ConfigError(f"field {opts[o][1]!r}: also given in [{name}]")
+        if "kind" in opts:
+            value, key = opts.pop("kind")
+            if cls is not None:
+                raise ConfigError(f"field {key!r}: the kind is also given in [{name}]")
+            if not isinstance(value, str):
+                raise ConfigError(f"field {key!r}: must be a string, got {value!r}")
+            with _named(key):
+                cls = fam.lookup(value)
+        if cls is None:  # options only: on the base's component (or the default kind)
+            if old is not None:
+                cls, options = type(old), {**old.options(), **options}
+                obj = old if not opts and name not in whole else None
+            else:
+                cls = fam.lookup(fam.default)
+        options |= {o: v for o, (v, _) in opts.items()}
+        if obj is not None and not opts:
+            built[name] = obj
+        else:
+            built[name] = fam.build(cls, options, names)
+    return Components(**built)
+
+
+def is_flat(name: str, comp: Component) -> bool:
+    """Whether the flat names say all of ``comp`` (a paper component, or a built-in fusion
+    rule): then a scenario's flat form has no dotted key for its family."""
+    fam = family(name)
+    cls = type(comp)
+    if cls is not fam.lookup(fam.default) and not (
+        name == "fusion" and cls.__module__.startswith("crnsim.") and kind_of(cls) == cls.kind
+    ):
+        return False
+    mapped = {opt for fam_name, opt in LEGACY.values() if fam_name == name}
+    return set(cls.model_fields) <= mapped
+
+
+def flat_items(name: str, comp: Component) -> dict[str, Any]:
+    """A component's keys in a scenario's flat form: flat names if :func:`is_flat`, else
+    ``name.kind`` and every option dotted."""
+    if is_flat(name, comp):
+        back = {opt: key for key, (fam_name, opt) in LEGACY.items() if fam_name == name}
+        out = {back[o]: v for o, v in comp.options().items()}
+        if "kind" in back:
+            out[back["kind"]] = type(comp).kind
+        return out
+    return {f"{name}.kind": kind_of(type(comp))} | {
+        f"{name}.{o}": v for o, v in comp.options().items()
+    }
+
+
+def field_info(key: str, comps: Components | None = None) -> FieldInfo | None:
+    """The description, type and default of a flat name or dotted key (None if unknown).
+    A dotted key is looked up in the kind ``comps`` holds (default: the paper's)."""
+    if key == "fusion":
+        return FUSION_KIND
+    if key in LEGACY:
+        name, option = LEGACY[key]
+        cls = (
+            type(comps.get(name))
+            if comps is not None
+            else family(name).lookup(family(name).default)
+        )
+        return cls.model_fields.get(option)
+    name, _, option = key.partition(".")
+    if name not in FAMILY_NAMES:
+        return None
+    if option == "kind":
+        return FieldInfo(
+            annotation=str, default=family(name).default, description=family(name).summary
+        )
+    cls = type(comps.get(name)) if comps is not None else family(name).lookup(family(name).default)
+    return cls.model_fields.get(option)
+
+
+def merged(*layers: Mapping[str, Any]) -> dict[str, Any]:
+    """Keys of later layers win; a later layer's section or kind of a family drops the
+    earlier layers' keys of that family."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        for key, value in layer.items():
+            family = _family_of(key, value)
+            if family is not None and (key == family or key == f"{family}.kind"):
+                for old in [k for k in out if _family_of(k, out[k]) == family]:
+                    del out[old]
+            out[key] = value
+    return out
+
+
+def _family_of(key: str, value: Any) -> str | None:
+    if key in FAMILY_NAMES and not (key in LEGACY and _flat_value(key, value)):
+        return key
+    if key in LEGACY:
+        return LEGACY[key][0]
+    name, dot, _ = key.partition(".")
+    return name if dot and name in FAMILY_NAMES else None
+
+
+def _flat_value(key: str, value: Any) -> bool:
+    """``capacity = 2`` is an option (``capacity.c``), ``capacity = {...}`` a section."""
+    return not _is_section(key, value)
