@@ -16,6 +16,7 @@ import typer
 
 from crnsim import __version__
 from crnsim.cli_common import (
+    PRESETS_HELP,
     STARTED,
     Backend,
     BlockSeconds,
@@ -113,8 +114,13 @@ def run(
     config: Annotated[
         Path | None,
         typer.Option(
-            help="TOML file of Scenario fields (p_s = birth_rate, p_o = observe_prob, …)."
+            help="TOML file of Scenario fields (p_s = birth_rate, p_o = observe_prob, …) and "
+            "component sections ([sensing] kind = …)."
         ),
+    ] = None,
+    preset: Annotated[
+        str | None,
+        typer.Option(help=f"Named scenario to start from: {PRESETS_HELP} (default paper)."),
     ] = None,
     out: Annotated[
         Path | None,
@@ -164,7 +170,7 @@ def run(
     stack, folder = ExitStack(), None
     try:
         seed = check_seed(seed, "--seed")
-        sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
+        sc = build_scenario(config, preset=preset, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(
             policy, method=method, age=age, reward=reward, exploration=exploration
         )
@@ -455,6 +461,9 @@ def animate(
     n_cpi: Annotated[int, typer.Option("--n-cpi", help="CPIs simulated.")] = 400,
     seed: Annotated[int, typer.Option(help="Seed; fixes the run bit for bit.")] = 0,
     config: Annotated[Path | None, typer.Option(help="TOML file of Scenario fields.")] = None,
+    preset: Annotated[
+        str | None, typer.Option(help=f"Named scenario to start from: {PRESETS_HELP}.")
+    ] = None,
     fps: Annotated[int, typer.Option(help="Update periods per second of video.")] = 8,
     frames: Annotated[
         int | None, typer.Option(help="Only the first N update periods (default: all).")
@@ -467,7 +476,7 @@ def animate(
 
     try:
         check_frames(frames)
-        sc = build_scenario(config, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
+        sc = build_scenario(config, preset=preset, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(policy, method=method)
         path = write_animation(
             file, sc, pol, seed=seed, fps=fps, max_frames=frames, force=force, progress=True

@@ -19,6 +19,7 @@ from rich.console import Console
 from crnsim import __version__
 from crnsim.cli_guard import fix_columns
 from crnsim.errors import ConfigError
+from crnsim.model.presets import names as preset_names
 from crnsim.policies.registry import from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
 
@@ -75,12 +76,22 @@ def interrupted(out: Path) -> None:
     raise typer.Exit(130)
 
 
-def build_scenario(config: Path | None, **overrides: Any) -> Scenario:
-    """Scenario from an optional TOML file, with command-line overrides that are not None."""
+def build_scenario(config: Path | None, *, preset: str | None = None, **overrides: Any) -> Scenario:
+    """Scenario from an optional preset and TOML file, with command-line overrides that are
+    not None."""
     given = {k: v for k, v in overrides.items() if v is not None}
     if config is not None:
-        return Scenario.from_toml(config, **given)
+        return Scenario.from_toml(config, preset=preset, **given)
+    if preset is not None:
+        try:
+            return Scenario.preset(preset, **given)
+        except ConfigError as exc:
+            raise ConfigError(f"--preset: {exc}") from None
     return Scenario(**given)
+
+
+#: The presets, for the --preset help.
+PRESETS_HELP = ", ".join(preset_names())
 
 
 def print_summary(

@@ -84,7 +84,7 @@ def expected_sizes(sc: Scenario) -> dict[str, float]:
         "target_cpis": target_cpis,
         "target_ids": initial + sc.birth_rate * sc.n_cpi,
         "update_periods": sc.update_prob * sc.n_cpi,
-        "measurements": target_cpis * sc.n_nodes * sc.observe_prob,
+        "measurements": target_cpis * sc.n_nodes * sc.components.sensing.share,
     }
 
 
@@ -94,7 +94,7 @@ def estimate_bytes(sc: Scenario, *, trace: bool = False) -> float:
 
     n = expected_sizes(sc)
     live = n["target_cpis"] / sc.n_cpi
-    per_cpi = sc.n_nodes * live * sc.observe_prob
+    per_cpi = sc.n_nodes * live * sc.components.sensing.share
     block_rows = min(n["measurements"], max(BLOCK_ROWS, 8 * per_cpi))
     total = (
         BYTES_BASE

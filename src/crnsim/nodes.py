@@ -304,7 +304,7 @@ class NodeStage:
         self.is_update = np.ascontiguousarray(is_update, dtype=np.bool_)
         self.tracks = tr = node_tracks(sc, truth, self.is_update)
         if block_cpis is None:
-            per_cpi = max(sc.mean_targets * sc.n_nodes * sc.observe_prob, 1.0)
+            per_cpi = max(sc.mean_targets * sc.n_nodes * sc.components.sensing.share, 1.0)
             block_cpis = int(np.clip(BLOCK_ROWS / per_cpi, 8, 4096))
         self.block_cpis = max(int(block_cpis), 1)
         self.update_cpis = np.flatnonzero(self.is_update).astype(np.intp)

@@ -246,8 +246,9 @@ class Scenario(BaseModel):
 
     @property
     def unobservable_floor(self) -> float:
-        """N̄ (1 − p_o)^M, the mean number of live targets no node can see."""
-        return self.mean_targets * (1.0 - self.observe_prob) ** self.n_nodes
+        """N̄ (1 − p_o)^M, the mean number of live targets no node can see (p_o: the
+        sensing component's share of visible pairs)."""
+        return self.mean_targets * (1.0 - self.components.sensing.share) ** self.n_nodes
 
     @property
     def full_feedback(self) -> bool:
@@ -394,13 +395,16 @@ class Scenario(BaseModel):
         return cls(**{**_presets.changes(name), **changes})
 
     @classmethod
-    def from_toml(cls, path: str | Path, **overrides: Any) -> Scenario:
+    def from_toml(
+        cls, path: str | Path, *, preset: str | None = None, **overrides: Any
+    ) -> Scenario:
         """Read a scenario from a TOML file: run-wide keys and flat names at the top,
         one table per component family (``[sensing]`` with ``kind`` and its options),
         dotted keys (``"sensing.coverage" = 0.1``) and ``preset = "NAME"`` (the base the
         file changes).
 
-        A ``[scenario]`` table is accepted as well as top-level keys. ``overrides`` win over
+        A ``[scenario]`` table is accepted as well as top-level keys. ``preset`` is the base
+        when the file names none (naming one in both is an error); ``overrides`` win over
         the file. Raises :class:`ConfigError` naming the file on any problem.
         """
         data = read_toml(path)
@@ -410,18 +414,26 @@ class Scenario(BaseModel):
                 raise ConfigError(f"{path}: unknown top-level key {sorted(extra)[0]!r}")
             data = data["scenario"]
         try:
-            return cls.from_mapping(data, **overrides)
+            return cls.from_mapping(data, preset=preset, **overrides)
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], **overrides: Any) -> Scenario:
-        """A scenario from a file's table: its keys, on the base its ``preset`` names."""
+    def from_mapping(
+        cls, data: Mapping[str, Any], *, preset: str | None = None, **overrides: Any
+    ) -> Scenario:
+        """A scenario from a file's table: its keys, on the base its ``preset`` (or the
+        ``preset`` argument) names, then ``overrides``."""
         data = dict(data)
-        preset = data.pop("preset", None)
-        if preset is not None and not isinstance(preset, str):
-            raise ConfigError(f"field 'preset': must be a preset name, got {preset!r}")
-        base = _presets.changes(preset) if preset is not None else {}
+        named = data.pop("preset", None)
+        if named is not None and not isinstance(named, str):
+            raise ConfigError(f"field 'preset': must be a preset name, got {named!r}")
+        if named is not None and preset is not None and named.lower() != preset.lower():
+            raise ConfigError(
+                f"field 'preset': {named!r} here and {preset!r} given too; give the preset once"
+            )
+        name = named if named is not None else preset
+        base = _presets.changes(name) if name is not None else {}
         return cls(**merged(base, data, overrides))
 
 

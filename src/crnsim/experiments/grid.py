@@ -23,6 +23,7 @@ import numpy as np
 
 from crnsim import __version__
 from crnsim.engine.jit import source_digest
+from crnsim.model.base import kind_of
 from crnsim.errors import ConfigError
 from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its old home
     PolicyLike,
@@ -222,12 +223,18 @@ class Grid:
         return found
 
     def sources(self) -> dict[str, list[str]]:
-        """:func:`policy_source` (file and hash) of each user's policy, by label."""
+        """:func:`policy_source` (file and hash) of each user's policy, by label, and of
+        each user's component, by ``family:kind``."""
         found = {}
         for _, policy in self.combos():
             source = policy_source(policy)
             if source is not None:
                 found[label(policy)] = list(source)
+        for i in range(len(self.points)):
+            for name, comp in self.scenario(i).components.items():
+                source = policy_source(type(comp))
+                if source is not None:
+                    found[f"{name}:{kind_of(type(comp))}"] = list(source)
         return found
 
     def fingerprint(self) -> str:
@@ -235,7 +242,8 @@ class Grid:
 
         Policies count by label; objects, classes and factories by their pickled form too
         (:func:`policy_digest`: an object's hyperparameters), and every user's policy by a
-        hash of the file of the module that defines it (:meth:`sources`): results of an
+        hash of the file of the module that defines it (:meth:`sources`; a user's component
+        likewise): results of an
         edited policy are never resumed into. crnsim's own code counts by its version and by
         a hash of its source (:func:`crnsim.engine.jit.source_digest`): results of an edited
         crnsim, even one that keeps the version number, are never resumed into.

@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import Field
 
+from crnsim.errors import ConfigError
 from crnsim.model.base import Component
 from crnsim.model.registry import Family, add_family
 
@@ -31,6 +32,14 @@ class Noise(Component):
         (N, M) array of finite, positive variances.
         """
         raise NotImplementedError(f"{type(self).__qualname__} defines no variance()")
+
+    @property
+    def typical_variance(self) -> float:
+        """A typical σ_kj (m²): what a policy assumes of a pair it knows nothing of
+        (info-gain's prior). A component that has no such value cannot serve info-gain."""
+        raise ConfigError(
+            f"noise kind {self.spec()!r} defines no typical_variance, which info-gain needs"
+        )
 
 
 class InverseGammaNoise(Noise):
@@ -54,6 +63,12 @@ class InverseGammaNoise(Noise):
         # InverseGamma(a, scale b) is b / Gamma(a, 1).
         out: FloatArray = self.scale / rng.gamma(self.shape, 1.0, (position.shape[0], n_nodes))
         return out
+
+    @property
+    def typical_variance(self) -> float:
+        """The mean b / (a − 1) when a > 1; else (no mean) the mode b / (a + 1)."""
+        a, b = self.shape, self.scale
+        return b / (a - 1.0) if a > 1.0 else b / (a + 1.0)
 
 
 FAMILY = add_family(

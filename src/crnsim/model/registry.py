@@ -228,6 +228,10 @@ def _one_line(
 
 _FAMILIES: dict[str, Family] = {}
 
+#: The order a scenario lists the families in (the flow of a report: from the targets to
+#: the fusion center).
+ORDER = ("targets", "sensing", "noise", "filter", "association", "fusion", "capacity", "channel")
+
 
 def add_family(fam: Family) -> Family:
     _FAMILIES[fam.name] = fam
@@ -245,5 +249,5 @@ def family(name: str) -> Family:
 
 
 def families() -> list[Family]:
-    """Every family, in the order a scenario lists them."""
-    return list(_FAMILIES.values())
+    """Every family, in the order a scenario lists them (:data:`ORDER`)."""
+    return sorted(_FAMILIES.values(), key=lambda f: ORDER.index(f.name))

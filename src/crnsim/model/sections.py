@@ -88,7 +88,7 @@ def _is_section(name: str, value: Any) -> bool:
     ``capacity = 2`` is ``capacity.c``)."""
     if name not in LEGACY:
         return True
-    return isinstance(value, Mapping | Component) or (name == "fusion" and isinstance(value, str))
+    return isinstance(value, Mapping | Component | str)
 
 
 def _section(

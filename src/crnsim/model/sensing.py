@@ -42,6 +42,13 @@ class Sensing(Component):
         """
         raise NotImplementedError(f"{type(self).__qualname__} defines no visible()")
 
+    @property
+    def share(self) -> float:
+        """The expected share of (target, node) pairs that can see each other (the paper's
+        p_o). It sizes the memory check and the node stage's blocks, and priors such as
+        info-gain's; 1 (the most) unless a component says less."""
+        return 1.0
+
 
 class PaperSensing(Sensing):
     """The paper's sensing: node k sees target j with probability p_o, drawn at birth."""
@@ -56,6 +63,10 @@ class PaperSensing(Sensing):
     def visible(self, rng: np.random.Generator, position: FloatArray, n_nodes: int) -> BoolArray:
         out: BoolArray = rng.random((position.shape[0], n_nodes)) < self.observe_prob
         return out
+
+    @property
+    def share(self) -> float:
+        return self.observe_prob
 
 
 FAMILY = add_family(

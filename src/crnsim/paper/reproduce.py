@@ -393,7 +393,7 @@ def _reproduce(
             data,
             base.n_nodes,
             base.mean_targets,
-            base.observe_prob,
+            base.components.sensing.share,
             empty_start=None,  # judged on the data: the FC starts empty even in a steady scene
             reference=reference,
         )

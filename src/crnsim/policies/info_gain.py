@@ -34,10 +34,10 @@ if TYPE_CHECKING:
 
 
 def unknown_precision(scenario: Scenario) -> float:
-    """p_o / E[σ]: the expected precision of a node the FC has never polled about a track."""
-    a, b = scenario.variance_shape, scenario.variance_scale
-    mean_sigma = b / (a - 1.0) if a > 1.0 else b / (a + 1.0)
-    return float(scenario.observe_prob / mean_sigma)
+    """p_o / E[σ]: the expected precision of a node the FC has never polled about a track
+    (the sensing component's share of visible pairs over the noise's typical σ)."""
+    comps = scenario.components
+    return float(comps.sensing.share / comps.noise.typical_variance)
 
 
 @njit
