@@ -254,3 +254,44 @@ def test_simulate_with_a_user_component_is_deterministic():
     assert a.periods.equals(b.periods)
     assert not a.periods.equals(simulate(Scenario(n_cpi=120), "aoi", seed=4).periods)
     assert crnsim.Scenario is Scenario
+
+
+def test_merged_layers_replace_spellings_and_reset_kinds():
+    from crnsim.model.sections import merged
+
+    assert merged({"observe_prob": 0.2}, {"sensing.observe_prob": 0.3}) == {
+        "sensing.observe_prob": 0.3
+    }
+    assert merged({"observe_prob": 0.2, "capacity": 5}, {"sensing.kind": "x:Y"}) == {
+        "capacity": 5,
+        "sensing.kind": "x:Y",
+    }
+    assert merged({"sensing": "paper:observe_prob=0.1"}, {"sensing": {"observe_prob": 0.4}}) == {
+        "sensing": {"kind": "paper", "observe_prob": 0.4}
+    }
+    assert merged({"capacity": 5}, {"capacity": {"c": 3}}) == {"capacity.c": 3}
+
+
+def test_a_sweep_varies_nested_options_and_kinds_on_any_worker_count(tmp_path):
+    from crnsim.experiments import load_sweep, run_grid
+
+    f = tmp_path / "sweep.toml"
+    f.write_text(
+        'runs = 2\npolicies = ["aoi", "round-robin"]\n[scenario]\nn_cpi = 120\n'
+        f'[grid]\n"sensing.kind" = ["paper", "{USER}:Coin"]\ncapacity = [2, 4]\n'
+    )
+    grid = load_sweep(f)
+    assert [p["sensing.kind"] for p in grid.points] == ["paper"] * 2 + [f"{USER}:Coin"] * 2
+    assert grid.scenario(3).components.sensing.p == 0.3 and grid.scenario(3).capacity == 4
+    one = run_grid(grid, workers=1, progress=False)
+    two = run_grid(grid, workers=2, progress=False, block_tasks=1)
+    assert one.equals(two)
+    assert set(one["sensing.kind"]) == {"paper", f"{USER}:Coin"}
+    by_kind = one.groupby("sensing.kind")["mean_gospa"].mean()
+    assert by_kind["paper"] != by_kind[f"{USER}:Coin"]
+    f.write_text('[scenario]\nn_cpi = 50\n[grid]\n"sensing.p" = [0.1, 0.2]\n')
+    with pytest.raises(ConfigError, match=r"field 'grid\.sensing\.p': not an option"):
+        load_sweep(f)
+    f.write_text('[grid]\n"bogus.p" = [0.1]\n')
+    with pytest.raises(ConfigError, match=r"field 'grid\.bogus\.p': unknown Scenario field"):
+        load_sweep(f)

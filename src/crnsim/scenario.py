@@ -346,19 +346,7 @@ class Scenario(BaseModel):
         starts that family from the new kind's defaults; an option alone
         (``observe_prob=0.3``, ``**{"sensing.observe_prob": 0.3}``) changes only it.
         """
-        run, parts = _split(changes)
-        base = {k: v for k, v in self.to_dict().items() if k in type(self).model_fields}
-        comps = build_components(parts, self.components) if parts else self.components
-        try:
-            return type(self)._built({**base, **run}, comps)
-        except ValidationError as exc:
-            raise ConfigError(_one_line(exc)) from None
-
-    @classmethod
-    def _built(cls, run: dict[str, Any], comps: Components) -> Scenario:
-        new = cls.__new__(cls)
-        BaseModel.__init__(new, **run, components=comps)
-        return new
+        return type(self)(**merged(self.to_dict(), changes))
 
     def model_copy(self, *, update: Mapping[str, Any] | None = None, deep: bool = False) -> Self:
         """A copy; with ``update``, a validated one (as :meth:`replace`): pydantic's own

@@ -19,6 +19,7 @@ from typing import Any
 import pandas as pd
 
 from crnsim.experiments.grid import METRICS, SERIES, THRESHOLDS, Task, fresh_policy
+from crnsim.model.sections import merged
 from crnsim.scenario import Scenario
 from crnsim.simulation import simulate_group
 
@@ -27,7 +28,7 @@ def run_task(task: Task) -> pd.DataFrame:
     """Run one task; one row per (point, policy) with summaries and reduced curves."""
     rows = []
     members = [
-        (Scenario(**{**task.base, **overrides}), fresh_policy(spec))
+        (Scenario(**merged(task.base, overrides)), fresh_policy(spec))
         for _, overrides, _, spec in task.members
     ]
     # One network for the whole task, consumed block by block by every member's FC.

@@ -23,7 +23,6 @@ import numpy as np
 
 from crnsim import __version__
 from crnsim.engine.jit import source_digest
-from crnsim.model.base import kind_of
 from crnsim.errors import ConfigError
 from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its old home
     PolicyLike,
@@ -36,6 +35,7 @@ from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its ol
     same_policy,
 )
 from crnsim.limits import MAX_SEED, check_seed
+from crnsim.model.base import kind_of
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
 from crnsim.simulation import network_key

@@ -397,7 +397,7 @@ def assemble(grid: Grid, tasks: Iterable[Task], results: dict[str, pd.DataFrame]
     table = pd.concat([results[t.name] for t in tasks], ignore_index=True)
     fields = sorted({k for p in grid.points for k in p})
     for f in fields:
-        table.insert(0, f, [grid.points[i].get(f, getattr(grid.base, f)) for i in table["point"]])
+        table.insert(0, f, [grid.points[i].get(f, grid.base.get(f)) for i in table["point"]])
     order = {(i, label(p)): k for k, (i, p) in enumerate(grid.combos())}
     table["_order"] = [order[(i, p)] for i, p in zip(table["point"], table["policy"], strict=True)]
     table = table.sort_values(["_order", "run"], kind="stable", ignore_index=True)

@@ -158,7 +158,7 @@ def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> li
     """
     fields = sorted({k for p in grid.points for k in p})
     by_values = {
-        tuple(p.get(f, getattr(grid.base, f)) for f in fields): name
+        tuple(p.get(f, grid.base.get(f)) for f in fields): name
         for p, name in zip(grid.points, names, strict=True)
     }
     keys = zip(*(table[f].tolist() for f in fields), strict=True) if fields else None

@@ -129,9 +129,9 @@ def _named(key: str) -> Iterator[None]:
         raise ConfigError(f"field {key!r}: {exc}") from None
 
 
-def build_components(data: Mapping[str, Any], base: Components | None = None) -> Components:
-    """The components ``data`` sets (its keys: sections, dotted keys, flat names), each
-    family not set taken from ``base`` (default: the paper's)."""
+def build_components(data: Mapping[str, Any]) -> Components:
+    """The components ``data`` sets (its keys: sections, dotted keys, flat names); each
+    family not set is the paper's."""
     whole: dict[str, tuple[Any, str]] = {}
     given: dict[str, dict[str, tuple[Any, str]]] = {name: {} for name in FAMILY_NAMES}
     for key, value in data.items():
@@ -153,7 +153,6 @@ def build_components(data: Mapping[str, Any], base: Components | None = None) ->
     for name in FAMILY_NAMES:
         fam = family(name)
         opts = given[name]
-        old = base.get(name) if base is not None else None
         cls: type[Component] | None = None
         options: dict[str, Any] = {}
         obj = None
@@ -172,12 +171,8 @@ def build_components(data: Mapping[str, Any], base: Components | None = None) ->
                 raise ConfigError(f"field {key!r}: must be a string, got {value!r}")
             with _named(key):
                 cls = fam.lookup(value)
-        if cls is None:  # options only: on the base's component (or the default kind)
-            if old is not None:
-                cls, options = type(old), {**old.options(), **options}
-                obj = old if not opts and name not in whole else None
-            else:
-                cls = fam.lookup(fam.default)
+        if cls is None:  # options only: on the default kind
+            cls = fam.lookup(fam.default)
         options |= {o: v for o, (v, _) in opts.items()}
         if obj is not None and not opts:
             built[name] = obj
@@ -238,28 +233,59 @@ def field_info(key: str, comps: Components | None = None) -> FieldInfo | None:
 
 
 def merged(*layers: Mapping[str, Any]) -> dict[str, Any]:
-    """Keys of later layers win; a later layer's section or kind of a family drops the
-    earlier layers' keys of that family."""
+    """The keys of ``layers`` as one set of constructor arguments, later layers winning.
+
+    A later value of an option replaces every earlier spelling of that option; a later kind
+    of a family (a section with ``kind``, a spec string, a component, ``family.kind``)
+    drops every earlier key of that family, so the family starts from the new kind's
+    defaults; a later section without ``kind`` changes only the options it gives.
+    """
     out: dict[str, Any] = {}
     for layer in layers:
         for key, value in layer.items():
-            family = _family_of(key, value)
-            if family is not None and (key == family or key == f"{family}.kind"):
-                for old in [k for k in out if _family_of(k, out[k]) == family]:
+            name, option = _slot(key, value)
+            if (
+                name is not None
+                and option is None
+                and isinstance(value, Mapping)
+                and "kind" not in value
+            ):  # options only
+                for opt, v in value.items():
+                    _put(out, name, opt, v)
+                continue
+            if name is not None and option in (None, "kind"):
+                for old in [k for k, v in out.items() if _slot(k, v)[0] == name]:
                     del out[old]
-            out[key] = value
+                out[key] = value
+            elif name is not None and option is not None:
+                _put(out, name, option, value, key)
+            else:
+                out[key] = value
     return out
 
 
-def _family_of(key: str, value: Any) -> str | None:
-    if key in FAMILY_NAMES and not (key in LEGACY and _flat_value(key, value)):
-        return key
+def _slot(key: str, value: Any) -> tuple[str | None, str | None]:
+    """(family, option) a key sets; (family, None) for a whole section; (None, None) for a
+    run-wide field."""
+    if key in FAMILY_NAMES and _is_section(key, value):
+        return key, None
     if key in LEGACY:
-        return LEGACY[key][0]
-    name, dot, _ = key.partition(".")
-    return name if dot and name in FAMILY_NAMES else None
+        return LEGACY[key]
+    name, dot, option = key.partition(".")
+    if dot and name in FAMILY_NAMES:
+        return name, option
+    return None, None
 
 
-def _flat_value(key: str, value: Any) -> bool:
-    """``capacity = 2`` is an option (``capacity.c``), ``capacity = {...}`` a section."""
-    return not _is_section(key, value)
+def _put(out: dict[str, Any], name: str, option: str, value: Any, key: str | None = None) -> None:
+    """Set one option of family ``name`` in ``out``: into its section if ``out`` holds one
+    (made a table), else as ``key`` (default: dotted), replacing other spellings of it."""
+    whole = out.get(name)
+    if whole is not None and _is_section(name, whole):
+        cls, options, _ = _section(name, whole)
+        table = {"kind": kind_of(cls)} if cls is not None else {}
+        out[name] = {**table, **options, option: value}
+        return
+    for old in [k for k, v in out.items() if _slot(k, v) == (name, option)]:
+        del out[old]
+    out[key or f"{name}.{option}"] = value

@@ -81,15 +81,16 @@ def scenario_table(sc: Scenario) -> pd.DataFrame:
     """The scenario for the report: ``Symbol``, ``Parameter`` (field), ``Value``, ``Unit``,
     ``Meaning`` (the field's description, without its symbol)."""
     rows = []
-    for name, info in Scenario.fields().items():
-        desc = (info.description or "").strip()
+    for name, value in sc.to_dict().items():
+        info = sc.field_info(name)
+        desc = ((info.description if info is not None else "") or "").strip()
         head, _, rest = desc.partition(", ")
         symbolic = bool(rest) and len(head) <= 12 and " " not in head.replace(" (p_v)", "")
         rows.append(
             {
                 "Symbol": head if symbolic else "",
                 "Parameter": name,
-                "Value": getattr(sc, name),
+                "Value": value,
                 "Unit": UNITS.get(name, ""),
                 "Meaning": (rest if symbolic else desc).rstrip("."),
             }
@@ -115,10 +116,11 @@ def changes_from_paper(policies: Sequence[str], base: Scenario, *, quick: bool =
             "Figs. 3 and 4 are judged only where those policies ran."
         )
     paper = Scenario(n_cpi=base.n_cpi) if quick else Scenario()
+    ours, theirs = base.to_dict(), paper.to_dict()
     fields = [
-        f"{name} = {getattr(base, name)!r} (paper: {getattr(paper, name)!r})"
-        for name in Scenario.fields()
-        if name != "capacity" and getattr(base, name) != getattr(paper, name)
+        f"{name} = {ours.get(name)!r} (paper: {theirs.get(name, 'not set')!r})"
+        for name in {**ours, **theirs}
+        if name != "capacity" and ours.get(name) != theirs.get(name)
     ]
     if fields:
         parts.append("Not the paper's scenario: " + "; ".join(fields) + ".")
