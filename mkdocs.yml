@@ -16,6 +16,7 @@ theme:
 nav:
   - Getting started: index.md
   - The model: model.md
+  - Components: components.md
   - Policies: policies.md
   - Your own policy: custom-policies.md
   - Policy API and registry: policies-api.md
@@ -27,6 +28,7 @@ nav:
   - Performance: performance.md
   - API reference:
       - The scenario and one run: api.md
+      - Components: api-components.md
       - Policies: api-policies.md
       - Experiments: api-experiments.md
       - Figures and tables: api-figures.md

@@ -295,3 +295,25 @@ def test_a_sweep_varies_nested_options_and_kinds_on_any_worker_count(tmp_path):
     f.write_text('[grid]\n"bogus.p" = [0.1]\n')
     with pytest.raises(ConfigError, match=r"field 'grid\.bogus\.p': unknown Scenario field"):
         load_sweep(f)
+
+
+@pytest.mark.filterwarnings("ignore:Field name")  # pydantic's own warning, before ours
+def test_an_option_may_not_hide_what_the_engine_reads():
+    from crnsim.model.sensing import Sensing
+
+    with pytest.raises(TypeError, match=r"option 'share' hides Sensing\.share"):
+        type("Bad", (Sensing,), {"__annotations__": {"share": float}, "share": 0.5})
+    with pytest.raises(TypeError, match="hides"):
+        type("Bad", (Sensing,), {"__annotations__": {"spec": str}, "spec": "x"})
+
+
+def test_the_report_says_which_components_differ_from_the_paper():
+    from crnsim.paper.setting import changes_from_paper, scenario_table
+
+    sc = Scenario(sensing=f"{USER}:FirstNodes:fraction=0.3")
+    text = changes_from_paper(("aoi", "ucb", "random"), sc)
+    assert f"sensing.kind = '{USER}:FirstNodes' (paper: 'not set')" in text
+    assert "observe_prob = 'not set' (paper: 0.2)" in text
+    rows = scenario_table(sc).set_index("Parameter")
+    assert rows.loc["sensing.fraction", "Value"] == 0.3
+    assert "Share of nodes" in rows.loc["sensing.fraction", "Meaning"]

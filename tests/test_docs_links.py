@@ -26,6 +26,10 @@ SOURCES = [ROOT / "README.md", *PAGES]
 PUBLIC_MODULES = (
     "crnsim",
     "crnsim.fusion",
+    "crnsim.model",
+    "crnsim.model.presets",
+    *(f"crnsim.model.{family}" for family in ("targets", "sensing", "noise", "filter")),
+    *(f"crnsim.model.{family}" for family in ("association", "fusion", "capacity", "channel")),
     "crnsim.policies",
     "crnsim.experiments",
     "crnsim.experiments.sweep",

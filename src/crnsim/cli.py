@@ -25,6 +25,7 @@ from crnsim.cli_common import (
     Workers,
     _error_axis,
     build_scenario,
+    components,
     console,
     elapsed,
     fail,
@@ -86,6 +87,9 @@ def _main(
     STARTED[0] = time.perf_counter()  # every command's times are its wall time from here
 
     set_debug(debug)
+
+
+app.command()(components)
 
 
 @app.command()

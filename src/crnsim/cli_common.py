@@ -8,6 +8,7 @@ command turns into :func:`fail`: one line naming what is wrong, exit status 2.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -230,3 +231,15 @@ def run_warmup(workers: int, *, force: bool) -> None:
     with step(f"compiling in {workers} process{'es' if workers > 1 else ''}"):
         warm_up(workers, force=True)
     console.print(f"compiled the engine in {elapsed():.1f} s; cache: {cache_dir()}", soft_wrap=True)
+
+
+def components(
+    family: Annotated[str | None, typer.Argument(help="One family (default: all of them).")] = None,
+) -> None:
+    """List the component families, their kinds and options (for a scenario's sections)."""
+    from crnsim.model import describe
+
+    try:
+        sys.stdout.write(describe(family))
+    except ConfigError as exc:
+        fail(str(exc))

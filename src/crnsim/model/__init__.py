@@ -62,6 +62,35 @@ def component(family_name: str, spec: Any) -> Component:
     return build_components({family_name: spec}).get(family_name)
 
 
+def describe(family_name: str | None = None) -> str:
+    """Every family (or one), its kinds and their options with defaults, as plain text of
+    at most 80 columns: what ``crnsim components`` prints."""
+    import textwrap
+
+    lines: list[str] = []
+    for fam in families() if family_name is None else [family(family_name)]:
+        state = "open: your own kinds run" if fam.open else "crnsim's kinds only"
+        lines.append(f"{fam.name}: {fam.summary} ({state})")
+        for kind in fam.available():
+            try:
+                cls = fam.lookup(kind)
+            except Exception as exc:  # a broken entry point is listed, not fatal
+                lines.append(f"  {kind}: cannot load ({exc})")
+                continue
+            default = " (default)" if kind == fam.default else ""
+            doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+            lines += textwrap.wrap(
+                f"{kind}{default}: {doc}", 78, initial_indent="  ", subsequent_indent="    "
+            )
+            for name, info in cls.model_fields.items():
+                alias = cls.aliases.get(name)
+                also = f" (or {alias})" if alias else ""
+                text = f"{fam.name}.{name}{also} = {info.default!r}: {info.description or ''}"
+                lines += textwrap.wrap(text, 78, initial_indent="    ", subsequent_indent="      ")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
 __all__ = [
     "FAMILY_NAMES",
     "Component",
@@ -70,6 +99,7 @@ __all__ = [
     "available",
     "build_components",
     "component",
+    "describe",
     "families",
     "family",
     "register",

@@ -35,3 +35,5 @@ FAMILY = add_family(
     )
 )
 FAMILY.register(TruthAssociation)
+
+__all__ = ["FAMILY", "Association", "TruthAssociation"]

@@ -49,6 +49,21 @@ class Component(BaseModel):
     aliases: ClassVar[dict[str, str]] = {}
     stream: ClassVar[str] = "own"
 
+    @classmethod
+    def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:
+        """Refuse an option that would hide an attribute of a base class (pydantic only
+        warns, and the base's property would then be read instead of the option)."""
+        super().__pydantic_init_subclass__(**kwargs)
+        for name in cls.__pydantic_fields__:
+            for base in cls.__mro__[1:]:
+                if base is BaseModel or not issubclass(base, Component):
+                    continue
+                if name in vars(base) and name not in getattr(base, "__pydantic_fields__", {}):
+                    raise TypeError(
+                        f"{cls.__qualname__}: option {name!r} hides "
+                        f"{base.__qualname__}.{name}; give the option another name"
+                    )
+
     @model_validator(mode="before")
     @classmethod
     def _numpy_scalars(cls, data: Any) -> Any:

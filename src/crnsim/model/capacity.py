@@ -55,3 +55,5 @@ FAMILY = add_family(
     )
 )
 FAMILY.register(FixedCapacity)
+
+__all__ = ["FAMILY", "Capacity", "FixedCapacity"]

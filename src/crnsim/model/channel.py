@@ -34,3 +34,5 @@ FAMILY = add_family(
     )
 )
 FAMILY.register(PerfectChannel)
+
+__all__ = ["FAMILY", "Channel", "PerfectChannel"]

@@ -65,3 +65,5 @@ FAMILY = add_family(
     )
 )
 FAMILY.register(KalmanFilter)
+
+__all__ = ["FAMILY", "Filter", "KalmanFilter"]

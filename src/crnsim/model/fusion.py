@@ -69,3 +69,5 @@ FAMILY = add_family(
 )
 for _cls in (MeanFusion, InformationFusion, IntersectionFusion):
     FAMILY.register(_cls)
+
+__all__ = ["FAMILY", "Fusion", "InformationFusion", "IntersectionFusion", "MeanFusion"]

@@ -75,3 +75,5 @@ FAMILY = add_family(
     Family("noise", Noise, "inverse-gamma", open=True, summary="each measurement's error")
 )
 FAMILY.register(InverseGammaNoise)
+
+__all__ = ["FAMILY", "InverseGammaNoise", "Noise"]

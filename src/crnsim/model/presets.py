@@ -35,3 +35,6 @@ def changes(name: str) -> dict[str, Any]:
     if key not in PRESETS:
         raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})")
     return dict(PRESETS[key][0])
+
+
+__all__ = ["PRESETS", "changes", "names"]

@@ -244,7 +244,8 @@ def family(name: str) -> Family:
         return _FAMILIES[name]
     except KeyError:
         raise ConfigError(
-            f"unknown component family {name!r} (choose from {', '.join(_FAMILIES)})"
+            f"unknown component family {name!r} (choose from "
+            f"{', '.join(f.name for f in families())})"
         ) from None
 
 

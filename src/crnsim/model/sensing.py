@@ -73,3 +73,5 @@ FAMILY = add_family(
     Family("sensing", Sensing, "paper", open=True, summary="which node can see which target")
 )
 FAMILY.register(PaperSensing)
+
+__all__ = ["FAMILY", "PaperSensing", "Sensing"]

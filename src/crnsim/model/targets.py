@@ -93,3 +93,5 @@ FAMILY = add_family(
     )
 )
 FAMILY.register(PaperTargets)
+
+__all__ = ["FAMILY", "MAX_MEAN_TARGETS", "PaperTargets", "Targets"]

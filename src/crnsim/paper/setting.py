@@ -118,7 +118,7 @@ def changes_from_paper(policies: Sequence[str], base: Scenario, *, quick: bool =
     paper = Scenario(n_cpi=base.n_cpi) if quick else Scenario()
     ours, theirs = base.to_dict(), paper.to_dict()
     fields = [
-        f"{name} = {ours.get(name)!r} (paper: {theirs.get(name, 'not set')!r})"
+        f"{name} = {ours.get(name, 'not set')!r} (paper: {theirs.get(name, 'not set')!r})"
         for name in {**ours, **theirs}
         if name != "capacity" and ours.get(name) != theirs.get(name)
     ]
