@@ -13,6 +13,7 @@ a run that would need more memory than the machine has available, before any wor
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -126,8 +127,25 @@ def member_bytes(sc: Scenario) -> float:
     )
 
 
+#: How long a reading of the available memory is reused (s): reading /proc took 5% of a
+#: default run; a second is far shorter than memory changes that matter here.
+MEMORY_READ_SECONDS = 1.0
+
+_last_read: list[float] = []  # [time.monotonic(), bytes] of the last reading
+
+
 def available_memory() -> int:
-    """Bytes of memory this process can still get: MemAvailable, or the cgroup's limit."""
+    """Bytes of memory this process can still get: MemAvailable, or the cgroup's limit
+    (read at most once per :data:`MEMORY_READ_SECONDS`)."""
+    now = time.monotonic()
+    if _last_read and now - _last_read[0] < MEMORY_READ_SECONDS:
+        return int(_last_read[1])
+    found = _read_available_memory()
+    _last_read[:] = [now, found]
+    return found
+
+
+def _read_available_memory() -> int:
     found = []
     try:
         with open("/proc/meminfo", encoding="ascii") as fh:
