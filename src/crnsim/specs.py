@@ -6,7 +6,9 @@ so that both read ``c=2`` the same way.
 
 from __future__ import annotations
 
+import inspect
 import re
+from functools import lru_cache
 from typing import Any
 
 _INT = re.compile(r"^[+-]?\d+$")
@@ -37,3 +39,19 @@ def format_value(value: Any) -> str:
         plain = value and not set(value) & set(",=:'\" ") and parse_value(value) == value
         return value if plain else repr(value)
     return repr(value)
+
+
+@lru_cache(maxsize=256)
+def _cached_signature(obj: Any) -> inspect.Signature:
+    return inspect.signature(obj)
+
+
+def signature(obj: Any) -> inspect.Signature:
+    """``inspect.signature(obj)``, remembered per object: a spec is resolved once per run,
+    and reading a signature cost more than a millisecond of it."""
+    try:
+        return _cached_signature(obj)
+    except TypeError as exc:  # unhashable: read it each time
+        if "unhashable" not in str(exc):
+            raise
+        return inspect.signature(obj)

@@ -23,6 +23,7 @@ from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.errors import ConfigError, PolicyError
 from crnsim.policies.registry import registered_name
 from crnsim.specs import format_value
+from crnsim.specs import signature as cached_signature
 
 if TYPE_CHECKING:
     from crnsim.scenario import Scenario
@@ -225,7 +226,7 @@ class BasePolicy(abc.ABC):
     @classmethod
     def _parameters(cls) -> list[inspect.Parameter]:
         kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-        params = inspect.signature(cls.__init__).parameters.values()
+        params = cached_signature(cls.__init__).parameters.values()
         return [p for p in params if p.name != "self" and p.kind in kinds]
 
     def get_params(self) -> dict[str, Any]:

@@ -45,7 +45,7 @@ from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from crnsim.errors import ConfigError, is_ours, raise_user_error
-from crnsim.specs import parse_value
+from crnsim.specs import parse_value, signature
 
 #: The entry-point group third-party packages register their policies in.
 ENTRY_POINT_GROUP = "crnsim.policies"
@@ -228,7 +228,7 @@ def parse_spec(text: str) -> Spec:
 def _accepted(factory: Callable[..., Any]) -> tuple[str, ...] | None:
     """Keyword options ``factory`` accepts, or None if it takes ``**kwargs`` (or is opaque)."""
     try:
-        params = inspect.signature(factory).parameters.values()
+        params = signature(factory).parameters.values()
     except (TypeError, ValueError):
         return None
     if any(p.kind is p.VAR_KEYWORD for p in params):
@@ -259,7 +259,7 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
             named[key if key in accepted else by_lower[key.lower()]] = value
         options = named
     try:  # options that do not fit the signature are the spec's fault
-        inspect.signature(factory).bind(**options)
+        signature(factory).bind(**options)
     except TypeError as exc:
         raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
     except ValueError:  # no signature to check against
