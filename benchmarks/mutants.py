@@ -11,8 +11,8 @@ code (checked first, with ``--check``), so a kill is the fault's doing.
 
 The faults are the ones that once passed the whole suite: AoII's push rule without its
 dither U; the run's streams from ``SeedSequence(seed + i)`` instead of spawned children;
-``cap`` keeping the lowest-index pushes; the oracle weighing a missed target L instead of
-L/2; a target live in the CPI it retires.
+``cap`` keeping the lowest-index pushes; a target live in the CPI it retires; and one planted
+when the oracle was redefined: its exhaustive search keeping the highest GOSPA.
 """
 
 from __future__ import annotations
@@ -69,15 +69,15 @@ FAULTS = (
         "cap keeping the lowest-index pushes",
     ),
     Fault(
-        "oracle-miss-L",
+        "oracle-maximise",
         "policies/oracle.py",
-        "np.array([sc.region_size / 2.0, float(sc.alpha)])",
-        "np.array([sc.region_size, float(sc.alpha)])",
+        "        if v < best_cost:",
+        "        if v > best_cost or best_cost == math.inf:",
         (
-            "tests/policies/test_distributed.py::"
-            "test_the_oracle_counts_a_missed_target_as_half_the_region",
+            "tests/policies/test_oracle.py::"
+            "test_exact_mode_reaches_the_minimum_of_an_exhaustive_search",
         ),
-        "the oracle weighing a missed target L instead of L/2",
+        "the oracle's exhaustive search keeping the highest GOSPA instead of the lowest",
     ),
     Fault(
         "live-at-retirement",

@@ -1,4 +1,5 @@
-"""Distributed updating (dist-random, aoii) and the oracle: budgets, loads, options."""
+"""Distributed updating (dist-random, aoii): budgets, loads, options; the engine-only
+policies (these and the oracle, whose own tests are test_oracle.py)."""
 
 import numpy as np
 import pytest
@@ -101,22 +102,3 @@ def test_a_subclass_of_a_distributed_policy_runs_compiled_unless_it_overrides_a_
     sub = type("Mine", (AoII,), {"observe": lambda self, reports: None})()
     with pytest.raises(ConfigError, match=r"overrides observe of a compiled policy"):
         crnsim.simulate(sc, sub, seed=0)
-
-
-def test_the_oracle_uses_ground_truth_and_beats_feasible_policies_on_error():
-    sc = crnsim.Scenario(n_cpi=2000)
-    oracle = crnsim.simulate(sc, "oracle", seed=6).summary()
-    aoi = crnsim.simulate(sc, "aoi", seed=6).summary()
-    assert Oracle.uses_ground_truth
-    assert oracle["mean_error"] < aoi["mean_error"]
-
-
-def test_the_oracle_counts_a_missed_target_as_half_the_region():
-    """A target without an FC track weighs L/2 in the oracle's gain (not L)."""
-    from crnsim.simulation import streams
-    from crnsim.targets import simulate_targets
-
-    sc = crnsim.Scenario(region_size=600.0, alpha=0.03)
-    truth = simulate_targets(sc, streams(0)["scene"])
-    state = Oracle().kernels(compiled.Setting(sc, 0, truth)).state
-    assert state.constants.tolist() == [300.0, 0.03]
