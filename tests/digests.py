@@ -51,6 +51,7 @@ POLICIES = (
     "full",
     "info-gain",
     "oracle",
+    "oracle:exact_max=5000",
     "dist-random",
     "dist-random:overflow=cap",
     "aoii",

@@ -33,9 +33,11 @@ from crnsim.policies.base import IntArray, KernelPolicy
 from crnsim.policies.compiled import Kernels, Setting, no_observe
 from crnsim.targets import Truth
 
-#: The default of ``exact_max``: exhaustive search up to this many C-subsets (15 nodes,
-#: C = 5 is 3,003 of them; C(15, 6) = 5,005 is not).
-EXACT_MAX = 5000
+#: The default of ``exact_max``: exhaustive search up to this many C-subsets (15 nodes:
+#: C = 2 is 105 of them; C = 5, 3,003, is greedy by default: exact, it cost about 440× a
+#: default aoi run, and the standard suite of ``crnsim compare`` runs the oracle in every
+#: scenario; ``oracle:exact_max=5000`` searches it exactly).
+EXACT_MAX = 1000
 #: The largest ``exact_max`` accepted (beyond it a period could take hours).
 EXACT_MAX_LIMIT = 10**9
 
