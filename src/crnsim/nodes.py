@@ -115,6 +115,125 @@ _Outputs = namedtuple(
 )
 
 
+@njit(inline=True)
+def _retire(
+    tr: _Tracks, st: _Filters, out: _Outputs, n_held: int, n: int, n0: int, n_cpi: int
+) -> int:
+    """Drop the held tracks the timeout retires in CPI ``n`` (a track is held in CPIs
+    started … retired − 1), marking their nodes' CPI interesting; the number still held."""
+    held = st.held
+    kept = 0
+    for h in range(n_held):
+        t = held[h]
+        if tr.retired[t] <= n:
+            if tr.retired[t] == n and n < n_cpi:
+                k = tr.node[t]
+                st.last_event[k] = n
+                out.interesting[n - n0, k] = True
+        else:
+            held[kept] = t
+            kept += 1
+    return kept
+
+
+@njit(inline=True)
+def _start(tr: _Tracks, st: _Filters, n_held: int, n: int) -> int:
+    """Append the tracks started in CPI ``n`` (the next numbers, in order of initiation) to
+    the held ones; the number now held."""
+    while st.counters[1] < tr.started.shape[0] and tr.started[st.counters[1]] == n:
+        st.held[n_held] = st.counters[1]
+        st.counters[1] += 1
+        n_held += 1
+    return n_held
+
+
+@njit(inline=True)
+def _measure(
+    tr: _Tracks,
+    st: _Filters,
+    truth: Truth,
+    noise: FloatArray,
+    out: _Outputs,
+    span: IntArray,
+    n: int,
+    r: int,
+    params: FloatArray,
+    trace: bool,
+) -> int:
+    """Measure the held tracks ``span[0] … span[2] − 1`` still measured in CPI ``n``: z =
+    truth + noise·√σ, noise rows from ``r`` on, in track order; a new track (from
+    ``span[1]`` on) starts at rest at z, an old one is updated and flags an innovation
+    ≥ d_I. Returns the next noise row."""
+    threshold, vmax2, n0 = params[4], params[5], span[3]
+    for h in range(span[0], span[2]):
+        t = st.held[h]
+        if tr.last_measured[t] < n:
+            continue
+        j = tr.target[t]
+        row = truth.rows_start[j] + (n - truth.first[j])
+        sd = math.sqrt(tr.variance[t])
+        zx = truth.position[row, 0] + noise[r, 0] * sd
+        zy = truth.position[row, 1] + noise[r, 1] * sd
+        if trace:
+            out.z[r, 0] = zx
+            out.z[r, 1] = zy
+            out.meas_cpi[r] = n
+            out.meas_track[r] = t
+        r += 1
+        k = tr.node[t]
+        if h >= span[1]:  # a new track
+            st.state[t, 0] = zx
+            st.state[t, 1] = zy
+            st.state[t, 2] = 0.0
+            st.state[t, 3] = 0.0
+            st.cov[t, 0] = tr.variance[t]
+            st.cov[t, 1] = 0.0
+            st.cov[t, 2] = vmax2
+            st.last_event[k] = n
+            out.interesting[n - n0, k] = True
+        else:
+            innovation = kalman.update_row(st.state, st.cov, t, zx, zy, tr.variance[t])
+            st.innov_now[t] = innovation
+            if innovation >= threshold:
+                st.last_event[k] = n
+                out.interesting[n - n0, k] = True
+    return r
+
+
+@njit(inline=True)
+def _trace_held(st: _Filters, out: _Outputs, n_held: int, n: int, row: int) -> int:
+    """Copy the held tracks' states and innovations of CPI ``n`` into the trace from
+    ``row`` on; the next trace row."""
+    for h in range(n_held):
+        t = st.held[h]
+        out.trace_cpi[row] = n
+        out.trace_track[row] = t
+        for c in range(4):
+            out.trace_state[row, c] = st.state[t, c]
+        out.trace_innov[row] = st.innov_now[t]
+        st.innov_now[t] = np.nan
+        row += 1
+    return row
+
+
+@njit(inline=True)
+def _snapshot(st: _Filters, out: _Outputs, n_held: int, p: int, snap: int) -> int:
+    """Update period ``p`` of the block: the held tracks into the snapshot from row
+    ``snap`` on, and each node's last interesting CPI; the next snapshot row."""
+    out.snap_offsets[p] = snap
+    for h in range(n_held):
+        t = st.held[h]
+        out.snap_track[snap] = t
+        for c in range(4):
+            out.snap_state[snap, c] = st.state[t, c]
+        for c in range(3):
+            out.snap_cov[snap, c] = st.cov[t, c]
+        snap += 1
+    for k in range(st.last_event.shape[0]):
+        out.last_event[p, k] = st.last_event[k]
+    return snap
+
+
 @njit
 def _node_block(
     tr: _Tracks,
@@ -137,101 +256,77 @@ def _node_block(
     initiation, a retirement, an innovation ≥ d_I); after an update CPI, copy the held
     tracks into the snapshot and each node's last interesting CPI into ``out.last_event``.
     """
-    dt, qpp, qpv, qvv, threshold, vmax2 = (
-        params[0],
-        params[1],
-        params[2],
-        params[3],
-        params[4],
-        params[5],
-    )
+    dt, qpp, qpv, qvv = params[0], params[1], params[2], params[3]
     n_cpi = int(params[6])
-    held = st.held
     n_held = st.counters[0]
     p = 0
     snap = 0
     trace_row = 0
     r = 0
+    span = np.empty(4, dtype=np.intp)  # measured held[span[0]:span[2]], new from span[1]; n0
     for n in range(n0, n1):
-        # Retirement by the timeout: a track is held in CPIs started … retired − 1.
-        kept = 0
+        n_held = _retire(tr, st, out, n_held, n, n0, n_cpi)
         for h in range(n_held):
-            t = held[h]
-            if tr.retired[t] <= n:
-                if tr.retired[t] == n and n < n_cpi:
-                    k = tr.node[t]
-                    st.last_event[k] = n
-                    out.interesting[n - n0, k] = True
-            else:
-                held[kept] = t
-                kept += 1
-        n_held = kept
-        for h in range(n_held):
-            kalman.predict_row(st.state, st.cov, held[h], dt, qpp, qpv, qvv)
-        # The measured tracks, ascending: the held ones still measured, then the new ones
-        # (the highest numbers, in order of initiation).
+            kalman.predict_row(st.state, st.cov, st.held[h], dt, qpp, qpv, qvv)
+        # The measured tracks, ascending: the held ones still measured, then the new ones.
         n_old = n_held
-        while st.counters[1] < tr.started.shape[0] and tr.started[st.counters[1]] == n:
-            held[n_held] = st.counters[1]
-            st.counters[1] += 1
-            n_held += 1
-        for h in range(n_held):
-            t = held[h]
-            if tr.last_measured[t] < n:
-                continue
-            j = tr.target[t]
-            row = truth.rows_start[j] + (n - truth.first[j])
-            sd = math.sqrt(tr.variance[t])
-            zx = truth.position[row, 0] + noise[r, 0] * sd
-            zy = truth.position[row, 1] + noise[r, 1] * sd
-            if trace:
-                out.z[r, 0] = zx
-                out.z[r, 1] = zy
-                out.meas_cpi[r] = n
-                out.meas_track[r] = t
-            r += 1
-            k = tr.node[t]
-            if h >= n_old:  # a new track
-                st.state[t, 0] = zx
-                st.state[t, 1] = zy
-                st.state[t, 2] = 0.0
-                st.state[t, 3] = 0.0
-                st.cov[t, 0] = tr.variance[t]
-                st.cov[t, 1] = 0.0
-                st.cov[t, 2] = vmax2
-                st.last_event[k] = n
-                out.interesting[n - n0, k] = True
-            else:
-                innovation = kalman.update_row(st.state, st.cov, t, zx, zy, tr.variance[t])
-                st.innov_now[t] = innovation
-                if innovation >= threshold:
-                    st.last_event[k] = n
-                    out.interesting[n - n0, k] = True
+        n_held = _start(tr, st, n_held, n)
+        span[0], span[1], span[2], span[3] = 0, n_old, n_held, n0
+        r = _measure(tr, st, truth, noise, out, span, n, r, params, trace)
         if trace:
-            for h in range(n_held):
-                t = held[h]
-                out.trace_cpi[trace_row] = n
-                out.trace_track[trace_row] = t
-                for c in range(4):
-                    out.trace_state[trace_row, c] = st.state[t, c]
-                out.trace_innov[trace_row] = st.innov_now[t]
-                st.innov_now[t] = np.nan
-                trace_row += 1
+            trace_row = _trace_held(st, out, n_held, n, trace_row)
         if is_update[n]:
-            out.snap_offsets[p] = snap
-            for h in range(n_held):
-                t = held[h]
-                out.snap_track[snap] = t
-                for c in range(4):
-                    out.snap_state[snap, c] = st.state[t, c]
-                for c in range(3):
-                    out.snap_cov[snap, c] = st.cov[t, c]
-                snap += 1
-            for k in range(st.last_event.shape[0]):
-                out.last_event[p, k] = st.last_event[k]
+            snap = _snapshot(st, out, n_held, p, snap)
             p += 1
     out.snap_offsets[p] = snap
     st.counters[0] = n_held
+
+
+def _outputs(n_periods: int, n_snap: int, m: int, n_cpis: int, n_trace: int, n_meas: int) -> Any:
+    """The kernel's output arrays for a block, zeroed (``_Outputs``)."""
+    return _Outputs(
+        np.zeros(n_periods + 1, dtype=np.intp),
+        np.zeros(n_snap, dtype=np.intp),
+        np.zeros((n_snap, 4)),
+        np.zeros((n_snap, 3)),
+        np.zeros((n_periods, m), dtype=np.intp),
+        np.zeros((n_cpis, m), dtype=np.bool_),
+        np.zeros(n_trace, dtype=np.intp),
+        np.zeros(n_trace, dtype=np.intp),
+        np.zeros((n_trace, 4)),
+        np.zeros(n_trace),
+        np.zeros(n_meas, dtype=np.intp),
+        np.zeros(n_meas, dtype=np.intp),
+        np.zeros((n_meas, 2)),
+    )
+
+
+def _trace_tables(tr: NodeTracks, out: Any) -> dict[str, pd.DataFrame]:
+    """A traced block's ``measurements`` and ``node_tracks`` tables."""
+    return {
+        "measurements": pd.DataFrame(
+            {
+                "cpi": out.meas_cpi,
+                "node": tr.node[out.meas_track],
+                "target_id": tr.target[out.meas_track],
+                "zx": out.z[:, 0],
+                "zy": out.z[:, 1],
+                "variance": tr.variance[out.meas_track],
+            }
+        ),
+        "node_tracks": pd.DataFrame(
+            {
+                "cpi": out.trace_cpi,
+                "node": tr.node[out.trace_track],
+                "target_id": tr.target[out.trace_track],
+                "x": out.trace_state[:, 0],
+                "y": out.trace_state[:, 1],
+                "vx": out.trace_state[:, 2],
+                "vy": out.trace_state[:, 3],
+                "innovation": out.trace_innov,
+            }
+        ),
+    }
 
 
 @dataclass(frozen=True, eq=False)
@@ -374,21 +469,7 @@ class NodeStage:
                     - np.searchsorted(self._retired_sorted, cpis, side="right")
                 ).sum()
             )
-        out = _Outputs(
-            np.zeros(ucpis.size + 1, dtype=np.intp),
-            np.zeros(n_snap, dtype=np.intp),
-            np.zeros((n_snap, 4)),
-            np.zeros((n_snap, 3)),
-            np.zeros((ucpis.size, m), dtype=np.intp),
-            np.zeros((n1 - n0, m), dtype=np.bool_),
-            np.zeros(n_trace, dtype=np.intp),
-            np.zeros(n_trace, dtype=np.intp),
-            np.zeros((n_trace, 4)),
-            np.zeros(n_trace),
-            np.zeros(n_meas if self.trace else 0, dtype=np.intp),
-            np.zeros(n_meas if self.trace else 0, dtype=np.intp),
-            np.zeros((n_meas if self.trace else 0, 2)),
-        )
+        out = _outputs(ucpis.size, n_snap, m, n1 - n0, n_trace, n_meas if self.trace else 0)
         _node_block(
             self._tracks,
             self._filters,
@@ -401,32 +482,7 @@ class NodeStage:
             self._params,
             self.trace,
         )
-        trace = None
-        if self.trace:
-            trace = {
-                "measurements": pd.DataFrame(
-                    {
-                        "cpi": out.meas_cpi,
-                        "node": tr.node[out.meas_track],
-                        "target_id": tr.target[out.meas_track],
-                        "zx": out.z[:, 0],
-                        "zy": out.z[:, 1],
-                        "variance": tr.variance[out.meas_track],
-                    }
-                ),
-                "node_tracks": pd.DataFrame(
-                    {
-                        "cpi": out.trace_cpi,
-                        "node": tr.node[out.trace_track],
-                        "target_id": tr.target[out.trace_track],
-                        "x": out.trace_state[:, 0],
-                        "y": out.trace_state[:, 1],
-                        "vx": out.trace_state[:, 2],
-                        "vy": out.trace_state[:, 3],
-                        "innovation": out.trace_innov,
-                    }
-                ),
-            }
+        trace = _trace_tables(tr, out) if self.trace else None
         return NodeBlock(
             first_cpi=n0,
             end_cpi=n1,
