@@ -317,3 +317,17 @@ def test_the_report_says_which_components_differ_from_the_paper():
     rows = scenario_table(sc).set_index("Parameter")
     assert rows.loc["sensing.fraction", "Value"] == 0.3
     assert "Share of nodes" in rows.loc["sensing.fraction", "Meaning"]
+
+
+def test_a_suite_scenario_file_takes_sections_and_presets(tmp_path):
+    from crnsim.experiments.suite import load_scenario_file
+
+    f = tmp_path / "mine.toml"
+    f.write_text(f'preset = "tight"\n[sensing]\nkind = "{USER}:FirstNodes"\nfraction = 0.4\n')
+    got = load_scenario_file(f)
+    assert got.changes == {
+        "capacity": 2,
+        "sensing.kind": f"{USER}:FirstNodes",
+        "sensing.fraction": 0.4,
+    }
+    assert got.scenario() == Scenario.preset("tight", sensing=f"{USER}:FirstNodes:fraction=0.4")

@@ -63,11 +63,11 @@ def load_scenario_file(path: str | Path) -> SuiteScenario:
             raise ConfigError(f"{p}: unknown top-level key {sorted(extra)[0]!r}")
         doc = doc["scenario"]
     try:
-        sc = Scenario(**doc)
+        sc = Scenario.from_mapping(doc)  # sections, dotted keys and a preset too
     except ConfigError as exc:
         raise ConfigError(f"{p}: {exc}") from None
-    default = Scenario().model_dump()
-    changes = {k: v for k, v in sc.model_dump().items() if v != default[k]}
+    default = Scenario().to_dict()
+    changes = {k: v for k, v in sc.to_dict().items() if k not in default or v != default[k]}
     return SuiteScenario(name, changes, stresses, source=str(p))
 
 
