@@ -37,10 +37,13 @@ def test_the_stamp_makes_the_cache_warm(cold):
     assert cold == list(warmup.JOBS) * 2
 
 
-def test_the_stamp_names_numba_and_python(cold):
+def test_the_stamp_names_numba_python_and_the_keys_of_the_steps(cold):
+    from crnsim.engine.cache_keys import kernels_digest
+
     name = warmup.stamp_path().name
     assert name.startswith("warm-numba")
-    assert name.endswith(f"-py{sys.version_info.major}.{sys.version_info.minor}")
+    python = f"-py{sys.version_info.major}.{sys.version_info.minor}-"
+    assert name.endswith(python + kernels_digest())
 
 
 def test_a_cold_first_run_says_it_compiles_and_a_warm_one_says_nothing(cold, monkeypatch):

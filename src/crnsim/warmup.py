@@ -1,13 +1,17 @@
 """Compile the engine once, ahead of the work: what ``crnsim warmup`` and every command's
 first run do.
 
-numba compiles each step the first time it runs and caches the machine code on disk, one
-folder per version of crnsim's source (:func:`crnsim.engine.jit.cache_dir`). The first run
-after an install or an edit therefore spends about half a minute compiling. :func:`warm_up`
+numba compiles each step the first time it runs and caches the machine code on disk, a
+folder per file of steps, keyed by the source of that file and of every crnsim module it
+imports (:func:`crnsim.engine.jit.cache_dir`). The first run after an install therefore
+spends about half a minute compiling, and so does the first run after an edit of code the
+steps call (the filter, say); an edit of code they do not call (the figures, the command
+line) recompiles nothing. :func:`warm_up`
 does that compilation up front, in a few tiny runs that reach every compiled step the
 built-in policies, a Python policy, a traced run and a sweep's worker use, split over up to
-two processes. When it is done it leaves a stamp in the cache folder, so :func:`is_warm`
-answers at once whether a command is about to compile.
+two processes. When it is done it leaves a stamp in the cache folder, named by the keys of
+every file of steps, so :func:`is_warm` answers at once whether a command is about to
+compile.
 
 >>> from crnsim.warmup import is_warm
 >>> isinstance(is_warm(), bool)
@@ -27,7 +31,7 @@ __all__ = ["COMPILE_MESSAGE", "JOBS", "is_warm", "stamp_path", "warm_up"]
 
 #: What a command says before it compiles.
 COMPILE_MESSAGE = (
-    "compiling the engine, once per crnsim version: about 30 s idle, longer under load"
+    "compiling the engine, once per version of its code: about 30 s idle, longer under load"
 )
 
 #: The tiny runs of the warm-up, in groups a process each can run.
@@ -35,15 +39,19 @@ JOBS = ("compiled", "python")
 
 
 def stamp_path() -> Path:
-    """The stamp a finished warm-up leaves in the cache folder of this code, numba and Python.
+    """The stamp a finished warm-up leaves in the cache folder, for this code, numba and Python.
 
-    numba drops its cache when its own version changes, so the stamp names it too.
+    It names the hash of the cache keys of every file of compiled steps
+    (:func:`crnsim.engine.cache_keys.kernels_digest`): an edit that re-keys any of them
+    makes the cache cold, one that re-keys none leaves it warm. numba drops its cache when
+    its own version changes, so the stamp names it too.
     """
+    from crnsim.engine.cache_keys import kernels_digest
     from crnsim.engine.jit import _numba, cache_dir
 
     numba_version = getattr(_numba, "__version__", "none")
     python = f"{sys.version_info.major}.{sys.version_info.minor}"
-    return Path(cache_dir()) / f"warm-numba{numba_version}-py{python}"
+    return Path(cache_dir()) / f"warm-numba{numba_version}-py{python}-{kernels_digest()}"
 
 
 def is_warm() -> bool:

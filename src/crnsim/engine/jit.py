@@ -51,28 +51,44 @@ if IMPORT_ERROR is not None:
     )
 
 
-@cache
 def cache_dir() -> str:
-    """Where compiled steps are cached: one folder per version of crnsim's source code.
+    """Where compiled steps are cached: a folder per file of steps, keyed by what they call.
 
-    numba checks a cached function against its own file's time stamp only, not against the
-    functions it calls, so a kernel compiled against an older step in another file would be
-    reused, silently. Keying the folder by a hash of every source file of the package
-    rules that out. The folder is below ``NUMBA_CACHE_DIR`` if set, else the user's cache.
+    numba checks a cached function against its own file only, not against the compiled
+    functions it calls in other files, so a kernel compiled against an older step would be
+    reused, silently. Each file's compiled functions therefore live in a folder of their
+    own below this one, named by a hash of the file's source and of every crnsim module it
+    imports, transitively (:mod:`crnsim.engine.cache_keys`): an edit recompiles what can
+    call the edited code, and nothing else. The folder is below ``NUMBA_CACHE_DIR`` if
+    set, else the user's cache.
     """
     root = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(Path.home(), ".cache"), "crnsim"
     )
-    return os.path.join(root, "numba-" + source_digest())
+    return os.path.join(root, "kernels")
+
+
+def function_cache_dir(fn: Callable[..., Any]) -> str:
+    """The cache folder of compiled function ``fn``: its file's folder below
+    :func:`cache_dir`. A function without a source file (typed at a prompt, say) gets a
+    folder keyed by all of crnsim's source."""
+    from crnsim.engine.cache_keys import folder_name
+
+    code = getattr(fn, "__code__", None)
+    path = Path(code.co_filename) if code is not None else None
+    if path is None or not path.is_file():
+        return os.path.join(cache_dir(), f"no-file-{source_digest()}")
+    return os.path.join(cache_dir(), folder_name(path.resolve()))
 
 
 @cache
 def source_digest() -> str:
     """A hash of every source file of the package (16 hex digits): what makes results.
 
-    It keys the compiled-code cache, and it is part of a grid's fingerprint and of what a
-    Dask worker must match, so that stored or remote results from other code (an upgrade,
-    or an edit that keeps the version number) are never mixed with this code's.
+    It is part of a grid's fingerprint and of what a Dask worker must match, so that stored
+    or remote results from other code (an upgrade, or an edit that keeps the version number)
+    are never mixed with this code's. (The compiled code is keyed more finely, file by
+    file: :func:`cache_dir`.)
     """
     package = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
@@ -83,10 +99,10 @@ def source_digest() -> str:
 
 
 @contextmanager
-def _cache_location() -> Any:
+def _cache_location(fn: Callable[..., Any]) -> Any:
     config = _numba.core.config
     before = config.CACHE_DIR
-    config.CACHE_DIR = cache_dir()
+    config.CACHE_DIR = function_cache_dir(fn)
     try:
         yield
     finally:
@@ -109,5 +125,7 @@ def njit(fn: F | None = None, *, inline: bool = False, cache: bool = True) -> An
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
     options = {"inline": "always"} if inline else {}
-    with _cache_location():
-        return _numba.njit(cache=cache, nogil=True, **options)(fn)
+    if not cache:
+        return _numba.njit(cache=False, nogil=True, **options)(fn)
+    with _cache_location(fn):
+        return _numba.njit(cache=True, nogil=True, **options)(fn)

@@ -82,11 +82,11 @@ class Kernels(NamedTuple):
     run : compiled function or None
         A module-level function ``run(state, fc, prm, sn, rec, rep, first_period, p_start,
         status)``, compiled with :func:`crnsim.engine.jit.njit` (whose disk cache is keyed
-        by crnsim's source, so an upgrade never reuses a stale loop; numba's own
-        ``cache=True`` is not), that returns ``run_periods(select, observe, state, ...)``:
-        the loop specialised on these kernels and cached on disk. Without it (the usual
-        case for a user's policy) the engine compiles the loop for the kernels once per
-        process (a second or two).
+        by the source of every crnsim module its file imports, so an edit of the loop or a
+        step never reuses a stale loop; numba's own ``cache=True`` is not), that returns
+        ``run_periods(select, observe, state, ...)``: the loop specialised on these kernels
+        and cached on disk. Without it (the usual case for a user's policy) the engine
+        compiles the loop for the kernels once per process (a second or two).
     """
 
     select: Any
