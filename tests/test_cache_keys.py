@@ -6,6 +6,7 @@ re-keys nothing, so it compiles nothing and leaves the cache warm."""
 from __future__ import annotations
 
 import importlib
+import json
 import shutil
 import sys
 import types
@@ -237,3 +238,36 @@ def test_a_users_step_is_keyed_by_its_file_and_the_crnsim_code_it_imports(tmp_pa
     spec.loader.exec_module(module)
     folder = Path(module.twice._cache.cache_path).parent
     assert folder == Path(jit.cache_dir()) / f"mykernels-{ck.module_key(user)}"
+
+
+@pytest.fixture
+def index(tmp_path, monkeypatch) -> Path:
+    """An index of imports of its own (the process's is left as it was)."""
+    for name, value in (("_index", None), ("_index_file", None), ("_changed", set())):
+        monkeypatch.setattr(ck, name, value)
+    return tmp_path / "imports.json"
+
+
+def new_process(index: Path) -> None:
+    """What a new process knows: the index on disk, nothing in memory."""
+    ck._read_names.cache_clear()
+    ck._resolved.cache_clear()
+    ck._index, ck._index_file = None, None
+    ck.use_index(index)
+
+
+def test_the_index_of_imports_never_hides_an_edit(copy, index):
+    gospa = copy / "gospa.py"
+    ck.use_index(index)
+    assert copy / "kalman.py" not in ck.dependencies(gospa, copy)
+    ck.save_index()
+    assert str(gospa) in json.loads(index.read_text())
+    new_process(index)
+    assert ck.imported_files(gospa, copy) == {copy / "assignment.py", copy / "engine" / "jit.py"}
+    assert ck._read_names.cache_info().misses == 0  # read from the index, not parsed
+    edit(gospa, "\nfrom crnsim.kalman import keep_definite  # noqa\n")
+    new_process(index)
+    assert copy / "kalman.py" in ck.dependencies(gospa, copy)
+    index.write_text("{not json", encoding="utf-8")
+    new_process(index)
+    assert copy / "kalman.py" in ck.dependencies(gospa, copy)

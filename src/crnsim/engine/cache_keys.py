@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import json
+import os
 from functools import cache
 from pathlib import Path
 
@@ -92,36 +94,100 @@ def _stamp(path: Path) -> Stamp:
 
 def imported_files(path: Path, package: Path | None = None) -> frozenset[Path]:
     """The files of ``package`` that ``path``'s counted imports name, directly."""
-    return _imported_files(path, _stamp(path), _package(package))
+    return _resolved(path, _stamp(path), _package(package))
 
 
 @cache
-def _imported_files(path: Path, stamp: Stamp, package: Path) -> frozenset[Path]:
-    tree = ast.parse(path.read_bytes(), filename=str(path))
+def _resolved(path: Path, stamp: Stamp, package: Path) -> frozenset[Path]:
+    # once per version of the file and process (a file added since is not seen)
+    found = (
+        module_file(first, package) or (module_file(second, package) if second else None)
+        for first, second in imported_names(path, package)
+    )
+    return frozenset(p for p in found if p is not None and p != path)
+
+
+def imported_names(path: Path, package: Path | None = None) -> tuple[tuple[str, str], ...]:
+    """The modules ``path``'s counted imports name, each as (module, fallback): ``from P
+    import name`` is ("P.name", "P"), the module if there is one, else P; ``import P.Q`` is
+    ("P", ""), ("P.Q", "") (only the last when renamed). Read from the file once per
+    version of it (and kept in :data:`index` between processes, when that is set)."""
+    package = _package(package)
+    key, stamp = str(path), list(_stamp(path))
     own = _own_package(path, package)
-    found: set[Path | None] = set()
+    if _index is not None:
+        entry = _index.get(key)
+        if entry is not None and entry[0] == stamp and entry[1] == own:
+            return tuple((a, b) for a, b in entry[2])
+    names = _read_names(path, tuple(stamp), tuple(own) if own is not None else None)
+    if _index is not None:
+        _index[key] = [stamp, own, [list(n) for n in names]]
+        _changed.add(key)
+    return names
+
+
+@cache
+def _read_names(
+    path: Path, stamp: tuple[int, ...], own: tuple[str, ...] | None
+) -> tuple[tuple[str, str], ...]:
+    tree = ast.parse(path.read_bytes(), filename=str(path))
+    names: list[tuple[str, str]] = []
     for node in _counted_imports(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:
                 parts = alias.name.split(".")
                 # `import P.Q` binds P, from which P.Q's siblings are reachable too
                 named = [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
-                found.update(
-                    module_file(name, package) for name in named[-1 if alias.asname else 0 :]
-                )
+                names.extend((name, "") for name in named[-1 if alias.asname else 0 :])
             continue
         if node.level:  # relative: only inside the package
             if own is None or node.level - 1 > len(own):
                 continue
-            base = own[: len(own) - (node.level - 1)] + ([node.module] if node.module else [])
+            base = [*own[: len(own) - (node.level - 1)], *([node.module] if node.module else [])]
             source = ".".join(base)
         else:
             source = node.module or ""
-        for alias in node.names:
-            found.add(
-                module_file(f"{source}.{alias.name}", package) or module_file(source, package)
-            )
-    return frozenset(p for p in found if p is not None and p != path)
+        names.extend((f"{source}.{alias.name}", source) for alias in node.names)
+    return tuple(dict.fromkeys(names))
+
+
+#: What :func:`imported_names` read, by file, kept on disk between processes (parsing every
+#: file at each start would add a tenth of a second to each command): None until
+#: :func:`use_index` names the file.
+_index: dict[str, list] | None = None
+_index_file: Path | None = None
+_changed: set[str] = set()
+
+
+def use_index(path: Path) -> None:
+    """Keep what :func:`imported_names` reads in ``path`` (JSON); a missing, unreadable or
+    damaged file is an empty index."""
+    global _index, _index_file
+    if _index_file == path:
+        return
+    _index_file, _index = path, {}
+    try:
+        loaded = json.loads(path.read_text(encoding="utf-8"))
+        if isinstance(loaded, dict):
+            _index = loaded
+    except (OSError, ValueError):
+        pass
+
+
+def save_index() -> None:
+    """Write the index if anything new was read (entries of files gone are dropped); a
+    cache folder that cannot be written is left alone."""
+    if _index_file is None or _index is None or not _changed:
+        return
+    keep = {k: v for k, v in _index.items() if k in _changed or os.path.isfile(k)}
+    tmp = _index_file.with_name(f"{_index_file.name}.{os.getpid()}.tmp")
+    try:
+        _index_file.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(keep), encoding="utf-8")
+        os.replace(tmp, _index_file)
+    except OSError:
+        return
+    _changed.clear()
 
 
 def dependencies(path: Path, package: Path | None = None) -> frozenset[Path]:

@@ -72,13 +72,16 @@ def function_cache_dir(fn: Callable[..., Any]) -> str:
     """The cache folder of compiled function ``fn``: its file's folder below
     :func:`cache_dir`. A function without a source file (typed at a prompt, say) gets a
     folder keyed by all of crnsim's source."""
-    from crnsim.engine.cache_keys import folder_name
+    from crnsim.engine import cache_keys
 
     code = getattr(fn, "__code__", None)
     path = Path(code.co_filename) if code is not None else None
     if path is None or not path.is_file():
         return os.path.join(cache_dir(), f"no-file-{source_digest()}")
-    return os.path.join(cache_dir(), folder_name(path.resolve()))
+    cache_keys.use_index(Path(cache_dir()) / "imports.json")
+    folder = cache_keys.folder_name(path.resolve())
+    cache_keys.save_index()
+    return os.path.join(cache_dir(), folder)
 
 
 @cache
