@@ -102,6 +102,7 @@ def test_a_failed_or_interrupted_animation_leaves_nothing(exc, tmp_path, monkeyp
         assert old.read_bytes() == b"older animation"
 
 
+@pytest.mark.slow  # a crnsim process, killed for real
 def test_a_killed_animation_leaves_nothing(tmp_path):
     old = tmp_path / "old.gif"
     old.write_bytes(b"older animation")

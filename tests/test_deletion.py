@@ -240,7 +240,15 @@ def test_a_task_path_that_is_a_folder_is_one_line(tmp_path):
 # --- locks, mounts, errors -------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", ["fifo", "symlink", "folder"])
+@pytest.mark.parametrize(
+    "kind",
+    # the fifo is the one that could hang; the others, a crnsim process each, are slow
+    [
+        "fifo",
+        pytest.param("symlink", marks=pytest.mark.slow),
+        pytest.param("folder", marks=pytest.mark.slow),
+    ],
+)
 def test_a_lock_that_is_not_a_regular_file_is_refused_at_once(kind, tmp_path):
     out = tmp_path / "o"
     ran(cli("run", "--n-cpi", "60", "--out", out))
@@ -289,6 +297,7 @@ def _can_mount(path):
         return False
 
 
+@pytest.mark.slow  # a mount namespace and two crnsim processes
 def test_an_out_that_is_a_real_mount_point_works(tmp_path):
     out = tmp_path / "m"
     out.mkdir()

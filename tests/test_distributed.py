@@ -225,6 +225,7 @@ def test_a_worker_killed_mid_sweep_loses_no_run_and_counts_none_twice(tmp_path):
     pd.testing.assert_frame_equal(table, uninterrupted)
 
 
+@pytest.mark.slow  # a Dask cluster of worker processes
 def test_sweep_file_and_grid_agree_on_the_dask_backend(tmp_path, scheduler):
     sweep = tmp_path / "s.toml"
     sweep.write_text("runs = 2\nseed = 1\n[scenario]\nn_cpi = 150\n[grid]\nn_nodes = [6, 8]\n")
@@ -233,6 +234,7 @@ def test_sweep_file_and_grid_agree_on_the_dask_backend(tmp_path, scheduler):
     pd.testing.assert_frame_equal(got, run_grid(grid, workers=1, progress=False))
 
 
+@pytest.mark.slow  # a Dask cluster of worker processes
 def test_user_policies_run_on_dask_workers_as_locally(scheduler):
     from tests.policies import user_policies
 

@@ -41,6 +41,7 @@ def test_columns_below_40_or_not_a_number_count_as_80(monkeypatch, columns, read
     assert os.environ["COLUMNS"] == read
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_columns_0_prints_the_table() -> None:
     res = crnsim_cli(*RUN, env={"COLUMNS": "0"})  # printed nothing, exit 0
     assert res.returncode == 0 and res.stderr == "", res.stderr
@@ -49,6 +50,7 @@ def test_columns_0_prints_the_table() -> None:
     assert max(map(len, lines)) <= 80
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_a_closed_stdout_ends_the_output_quietly_and_the_work_goes_on(tmp_path: Path) -> None:
     out = tmp_path / "o"
     read, write = os.pipe()
@@ -61,6 +63,7 @@ def test_a_closed_stdout_ends_the_output_quietly_and_the_work_goes_on(tmp_path: 
     assert (out / "periods.parquet").is_file()
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_a_full_stdout_is_one_line_naming_stdout_not_out(tmp_path: Path) -> None:
     out = tmp_path / "o"
     with open("/dev/full", "w") as full:
@@ -70,6 +73,7 @@ def test_a_full_stdout_is_one_line_naming_stdout_not_out(tmp_path: Path) -> None
     assert (out / "periods.parquet").is_file()  # the results are written all the same
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_a_terminal_that_is_not_utf8_gets_ascii() -> None:
     res = crnsim_cli(*RUN, env={"PYTHONIOENCODING": "ascii", "LC_ALL": "C"})  # failed on Δ
     assert res.returncode == 0 and res.stderr == "", res.stderr
@@ -117,6 +121,7 @@ def test_a_usage_error_is_one_line_with_exit_2(args, needle) -> None:
     assert message.endswith("--help)")
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_ctrl_c_during_start_up_is_one_line_and_exit_130() -> None:
     # The crnsim command as it imports crnsim (argv[0] is "crnsim"), before the CLI runs.
     code = (
@@ -129,6 +134,7 @@ def test_ctrl_c_during_start_up_is_one_line_and_exit_130() -> None:
     assert (res.returncode, res.stderr, res.stdout) == (130, "crnsim: interrupted\n", "")
 
 
+@pytest.mark.slow  # a crnsim process with a real stdout, terminal or signal
 def test_a_program_importing_crnsim_keeps_its_ctrl_c() -> None:
     code = "import signal, crnsim; print(signal.getsignal(2) is signal.default_int_handler)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -160,6 +160,7 @@ def test_debug_shows_the_traceback(faulty, monkeypatch: pytest.MonkeyPatch) -> N
         assert plain.exit_code == 1 and "Traceback" not in plain.stderr
 
 
+@pytest.mark.slow  # crnsim processes and a real Ctrl-C
 def test_sys_exit_and_ctrl_c_in_a_policy_at_the_command_line(faulty, tmp_path: Path) -> None:
     out = tmp_path / "o"
     res = crnsim_cli("run", "--policy", "faulty:SelectExits", "--n-cpi", "60", "--out", str(out))

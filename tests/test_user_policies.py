@@ -37,19 +37,23 @@ from tests.policies import user_policies
 USER_MODULE = Path(user_policies.__file__)
 
 
-@pytest.fixture
-def mymod(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
-    """The user's module ``mymod`` (tests/policies/user_policies.py) on sys.path and PYTHONPATH."""
-    site = tmp_path / "user"
-    site.mkdir()
-    shutil.copy(USER_MODULE, site / "mymod.py")
-    monkeypatch.syspath_prepend(str(site))
-    path = os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-    monkeypatch.setenv("PYTHONPATH", path)
-    import mymod
+@pytest.fixture(scope="module")
+def mymod(tmp_path_factory: pytest.TempPathFactory):
+    """The user's module ``mymod`` (tests/policies/user_policies.py) on sys.path and PYTHONPATH.
 
-    yield mymod
-    sys.modules.pop("mymod", None)
+    One import for the whole file: its kernels are new functions at each import, and
+    numba compiles the engine's loop for a user's kernels once per process and function
+    (about 4 s each under load), so a fresh import per test cost a minute in all."""
+    site = tmp_path_factory.mktemp("user")
+    shutil.copy(USER_MODULE, site / "mymod.py")
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.syspath_prepend(str(site))
+        path = os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        monkeypatch.setenv("PYTHONPATH", path)
+        import mymod
+
+        yield mymod
+        sys.modules.pop("mymod", None)
 
 
 def crnsim_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -332,6 +336,7 @@ def test_who_runs_compiled_a_subclass_that_overrides_a_hook_runs_as_python(mymod
         crnsim.simulate(crnsim.Scenario(n_cpi=60), logs, seed=0)
 
 
+@pytest.mark.slow  # a crnsim process and two workers, each compiling the user's kernels
 def test_a_users_compiled_policy_from_the_cli_and_on_two_workers(mymod, tmp_path: Path) -> None:
     res = crnsim_cli("run", "--policy", "mymod:CompiledCycle", "--n-cpi", "200", cwd=tmp_path)
     assert res.returncode == 0, res.stderr

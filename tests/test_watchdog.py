@@ -146,6 +146,7 @@ def run_watched(watch: StallWatch, fn, block, timeout: float = 60.0):
         close_pool(pool, kill=broken)
 
 
+@pytest.mark.slow  # a pool of worker processes, stalled, stopped or killed for real
 def test_a_worker_that_waits_is_killed_and_a_second_stall_is_one_line(quick_watch) -> None:
     watch = StallWatch()
     block = (SimpleNamespace(name="g000-r000001"),)
@@ -159,6 +160,7 @@ def test_a_worker_that_waits_is_killed_and_a_second_stall_is_one_line(quick_watc
     assert "\n" not in str(err.value) and "--resume" in str(err.value)
 
 
+@pytest.mark.slow  # a pool of worker processes, stalled, stopped or killed for real
 def test_a_worker_that_computes_is_never_a_stall(quick_watch) -> None:
     watch = StallWatch()
     assert run_watched(watch, _compute, (SimpleNamespace(name="t"),))[0] > 0
@@ -173,6 +175,7 @@ def grid(policy) -> Grid:
 METRICS = ["capacity", "run", "seed", "mean_error", "mean_age", "mean_peak_age"]
 
 
+@pytest.mark.slow  # a pool of worker processes, stalled, stopped or killed for real
 def test_a_stopped_worker_is_killed_and_its_block_runs_again(quick_watch, tmp_path, capfd):
     want = run_grid(grid(Stall()), workers=1, progress=False)  # never stops; compiles here
     flag = tmp_path / "stopped-once"
@@ -184,6 +187,7 @@ def test_a_stopped_worker_is_killed_and_its_block_runs_again(quick_watch, tmp_pa
     )
 
 
+@pytest.mark.slow  # a pool of worker processes, stalled, stopped or killed for real
 def test_a_block_that_stalls_twice_stops_the_sweep_with_one_line(quick_watch, tmp_path):
     flag = tmp_path / "never-created"
     t0 = time.monotonic()
