@@ -184,16 +184,26 @@ def test_a_changed_file_is_kept_even_if_it_changes_after_the_check(tmp_path):
 # --- the task store --------------------------------------------------------------------------
 
 
-def sweep_folder(tmp_path):
-    sweep = tmp_path / "s.toml"
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One finished sweep for the tests below (each gets a copy: a sweep draws ten figures)."""
+    where = tmp_path_factory.mktemp("swept")
+    sweep = where / "s.toml"
     sweep.write_text(SWEEP)
-    out = tmp_path / "o"
-    ran(cli("sweep", sweep, "--out", out, "--workers", "1"))
-    return sweep, out
+    ran(cli("sweep", sweep, "--out", where / "o", "--workers", "1"))
+    return where
 
 
-def test_a_users_file_in_the_store_survives_run_force(tmp_path):
-    sweep, out = sweep_folder(tmp_path)
+@pytest.fixture
+def sweep_folder(swept, tmp_path):
+    """A sweep file and its finished folder, in this test's own folder."""
+    shutil.copy(swept / "s.toml", tmp_path / "s.toml")
+    shutil.copytree(swept / "o", tmp_path / "o", symlinks=True)
+    return tmp_path / "s.toml", tmp_path / "o"
+
+
+def test_a_users_file_in_the_store_survives_run_force(sweep_folder):
+    sweep, out = sweep_folder
     (out / ".store" / "mine.txt").write_text("mine")
     for args in (("run", "--n-cpi", "60"), ("sweep", sweep, "--workers", "1")):
         refused(cli(*args, "--out", out, "--force"), ".store/mine.txt")
@@ -213,8 +223,8 @@ def test_the_store_is_cleared_file_by_file(tmp_path):
     assert sorted(os.listdir(store)) == ["mine"]
 
 
-def test_a_store_that_is_a_symlink_is_never_followed(tmp_path):
-    sweep, out = sweep_folder(tmp_path)
+def test_a_store_that_is_a_symlink_is_never_followed(sweep_folder, tmp_path):
+    sweep, out = sweep_folder
     user = tmp_path / "user"
     shutil.move(out / ".store", user)  # files named as crnsim's, in the user's folder
     (out / ".store").symlink_to(user)
@@ -226,8 +236,8 @@ def test_a_store_that_is_a_symlink_is_never_followed(tmp_path):
     assert "grid.json" in os.listdir(user)  # the link went, not what it points to
 
 
-def test_a_task_path_that_is_a_folder_is_one_line(tmp_path):
-    sweep, out = sweep_folder(tmp_path)
+def test_a_task_path_that_is_a_folder_is_one_line(sweep_folder):
+    sweep, out = sweep_folder
     task = next((out / ".store").glob("g*.parquet"))
     task.unlink()
     task.mkdir()
