@@ -7,7 +7,7 @@ from pydantic import Field
 
 from crnsim.model.filter import Filter
 from crnsim.model.noise import Noise
-from crnsim.model.sensing import Sensing
+from crnsim.model.sensing import PaperSensing, Sensing
 
 
 class FirstNodes(Sensing):
@@ -80,3 +80,20 @@ class MyFilter(Filter):
     """A filter of a closed family: refused."""
 
     kind = "mine"
+
+
+class DrawsTwice(PaperSensing):
+    """A user's subclass of the paper's sensing that draws twice as many numbers."""
+
+    def visible(self, rng, position, n_nodes):
+        rng.random((position.shape[0], n_nodes))
+        return rng.random((position.shape[0], n_nodes)) < self.observe_prob
+
+
+class InitBug(Sensing):
+    """A component whose construction raises what a user's bug would."""
+
+    x: float = 1.0
+
+    def __init__(self, **options):
+        raise RuntimeError("my init bug")

@@ -380,7 +380,7 @@ class Scenario(BaseModel):
     def preset(cls, name: str, **changes: Any) -> Scenario:
         """The named scenario ``name`` (``"paper"``, the default; see
         :func:`crnsim.model.presets.names`), with ``changes``."""
-        return cls(**{**_presets.changes(name), **changes})
+        return cls(**merged(_presets.changes(name), changes))
 
     @classmethod
     def from_toml(
@@ -414,8 +414,9 @@ class Scenario(BaseModel):
         ``preset`` argument) names, then ``overrides``."""
         data = dict(data)
         named = data.pop("preset", None)
-        if named is not None and not isinstance(named, str):
-            raise ConfigError(f"field 'preset': must be a preset name, got {named!r}")
+        for given in (named, preset):
+            if given is not None and not isinstance(given, str):
+                raise ConfigError(f"field 'preset': must be a preset name, got {given!r}")
         if named is not None and preset is not None and named.lower() != preset.lower():
             raise ConfigError(
                 f"field 'preset': {named!r} here and {preset!r} given too; give the preset once"

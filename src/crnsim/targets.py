@@ -22,6 +22,7 @@ import pandas as pd
 
 from crnsim.engine.jit import njit
 from crnsim.errors import UserCodeError, qualified_name, raise_user_error
+from crnsim.model import family
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -217,7 +218,16 @@ def _drawn(comp: Any, method: str, rng: np.random.Generator, position: FloatArra
     any other from a stream of its own. A user's error is named
     (:class:`~crnsim.errors.UserCodeError`); a wrong answer is a one-line ``UserCodeError``.
     """
-    stream = rng if comp.stream == "scene" else _own_stream(rng, comp.family)
+    # "scene" is for crnsim's own classes only: a user's subclass of a paper component
+    # inherits the attribute, and its draws would move every later draw of the scene.
+    if comp.stream == "scene" and type(comp).__module__.startswith("crnsim."):
+        stream = rng
+    else:
+        stream = _own_stream(rng, comp.family)
+        # The scene stream is left where the paper's default component leaves it, so that
+        # the targets' lifetimes and turns are the paper's (common random numbers).
+        fam = family(comp.family)
+        getattr(fam.lookup(fam.default)(), method)(rng, position, m)
     try:
         out = getattr(comp, method)(stream, position.copy(), m)
     except BaseException as exc:

@@ -36,6 +36,7 @@ from crnsim.experiments.policy_ids import (  # noqa: F401 - fresh_policy: its ol
 )
 from crnsim.limits import MAX_SEED, check_seed
 from crnsim.model.base import kind_of
+from crnsim.model.sections import resets, slots
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
 from crnsim.simulation import network_key
@@ -421,9 +422,24 @@ def load_sweep(path: str | Path) -> Grid:
     if size > MAX_POINTS:  # before the product is built
         raise bad(f"field 'grid': {size} points, more than {MAX_POINTS}")
     try:
-        base = Scenario(**scenario)
+        base = Scenario.from_mapping(scenario)  # a file's table: a preset, sections, ...
     except ConfigError as exc:
         raise bad(str(exc).replace("field '", "field 'scenario.", 1)) from None
+    fixed = {slot: k for k, v in scenario.items() for slot in slots(k, v)}
+    for key, values in grid.items():  # no spelling of a [scenario] setting is silently lost
+        for value in values:
+            for name, option in slots(key, value):
+                if (name, option) in fixed:
+                    raise bad(
+                        f"field 'grid.{key}': also fixed in [scenario] (as {fixed[name, option]!r})"
+                    )
+                lost = next((k for (f, _), k in fixed.items() if f == name), None)
+                if lost is not None and resets(key, value):
+                    raise bad(
+                        f"field 'grid.{key}': a {name} kind starts the family afresh, so "
+                        f"{lost!r}, fixed in [scenario], would be ignored; vary it in [grid] "
+                        "or fix the kind in [scenario]"
+                    )
     keys = list(grid)
     points: list[dict[str, Any]] = []
     for combo in itertools.product(*grid.values()):

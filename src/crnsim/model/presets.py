@@ -31,7 +31,9 @@ def names() -> list[str]:
 
 def changes(name: str) -> dict[str, Any]:
     """The changes preset ``name`` makes to the paper's defaults (a copy)."""
-    key = name.lower() if isinstance(name, str) else name
+    if not isinstance(name, str):
+        raise ConfigError(f"preset: must be a preset name, got {name!r}")
+    key = name.lower()
     if key not in PRESETS:
         raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})")
     return dict(PRESETS[key][0])

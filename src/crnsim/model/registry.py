@@ -30,7 +30,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from crnsim.errors import ConfigError
+from crnsim.errors import ConfigError, qualified_name
 from crnsim.model.base import KINDS, Component, kind_of
 from crnsim.specs import parse_value
 
@@ -132,6 +132,11 @@ class Family:
                 f"{self.name} kind {text!r}: {obj!r} is not a subclass of "
                 f"{self.base.__module__}.{self.base.__qualname__}"
             )
+        if obj is self.base:
+            raise ConfigError(
+                f"{self.name} kind {text!r}: the base class of the {self.name} family, not a "
+                f"kind (choose from {', '.join(self.available())}, or subclass it)"
+            )
         self._check_open(obj, text)
         return obj
 
@@ -173,8 +178,11 @@ class Family:
             return cls(**options)
         except ValidationError as exc:
             raise ConfigError(_one_line(exc, self.name, cls, names)) from None
-        except (TypeError, ValueError) as exc:  # a user's __init__ or validator
-            raise ConfigError(f"{self.name}: {type(exc).__name__}: {exc}") from None
+        except Exception as exc:  # a bug of a user's __init__, said in one line
+            if cls.__module__.startswith("crnsim."):
+                raise
+            said = f"{qualified_name(cls)} raised {type(exc).__name__}: {exc}"
+            raise ConfigError(f"field {self.name!r}: " + said.replace("\n", " ")) from None
 
 
 def _import(module: str, attr: str, what: str) -> Any:

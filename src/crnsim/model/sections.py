@@ -105,13 +105,14 @@ def _section(
         return fam.lookup(kind), options, None
     if isinstance(value, Mapping):
         options = dict(value)
+        has_kind = "kind" in options
         kind = options.pop("kind", None)
-        if kind is not None and not isinstance(kind, str):
+        if has_kind and not isinstance(kind, str):
             raise ConfigError(f"field '{name}.kind': must be a string, got {kind!r}")
         bad = next((k for k in options if not isinstance(k, str)), None)
         if bad is not None:
             raise ConfigError(f"field {name!r}: option names are strings, got {bad!r}")
-        return (fam.lookup(kind) if kind is not None else None), options, None
+        return (fam.lookup(kind) if isinstance(kind, str) else None), options, None
     raise ConfigError(
         f"field {name!r}: give a table with 'kind', a spec string or a component, "
         f"got {type(value).__name__}"
@@ -242,8 +243,13 @@ def merged(*layers: Mapping[str, Any]) -> dict[str, Any]:
     """
     out: dict[str, Any] = {}
     for layer in layers:
-        for key, value in layer.items():
+        _once(layer)
+        # A layer's kinds first: its options apply to its own kinds, whatever its order.
+        for key, value in sorted(layer.items(), key=lambda kv: not _sets_kind(*kv)):
             name, option = _slot(key, value)
+            if key == "fusion" and isinstance(value, str) and ":" not in value:
+                _put_fusion_kind(out, value)  # 0.1's flat name: the rule only, as in 0.1
+                continue
             if (
                 name is not None
                 and option is None
@@ -262,6 +268,56 @@ def merged(*layers: Mapping[str, Any]) -> dict[str, Any]:
             else:
                 out[key] = value
     return out
+
+
+def _sets_kind(key: str, value: Any) -> bool:
+    """Whether ``key`` sets its family's kind (a section with one, or ``family.kind``)."""
+    name, option = _slot(key, value)
+    if name is None or option not in (None, "kind"):
+        return False
+    return option == "kind" or not (isinstance(value, Mapping) and "kind" not in value)
+
+
+def slots(key: str, value: Any) -> list[tuple[str, str]]:
+    """The (family, option) pairs ``key = value`` sets, ``(family, "kind")`` for a kind;
+    none for a run-wide field."""
+    name, option = _slot(key, value)
+    if name is None:
+        return []
+    if option is not None:
+        return [(name, option)]
+    with _named(key):
+        cls, options, _ = _section(name, value)
+    return [(name, o) for o in [*(["kind"] if cls is not None else []), *options]]
+
+
+def resets(key: str, value: Any) -> bool:
+    """Whether ``key = value``, set over other settings, drops its family's earlier options
+    (a new kind; not the flat name ``fusion``, which changes only the rule, as in 0.1)."""
+    flat_fusion = key == "fusion" and isinstance(value, str) and ":" not in value
+    return _sets_kind(key, value) and not flat_fusion
+
+
+def _once(layer: Mapping[str, Any]) -> None:
+    """Refuse a layer that gives one option (or kind) of a family twice, as the constructor
+    does: no spelling of it may silently win over another of the same layer."""
+    seen: dict[tuple[str, str], str] = {}
+    for key, value in layer.items():
+        for slot in slots(key, value):
+            if slot in seen:
+                raise ConfigError(f"field {key!r}: also given as {seen[slot]!r}")
+            seen[slot] = key
+
+
+def _put_fusion_kind(out: dict[str, Any], kind: str) -> None:
+    """``fusion = "information"`` (the flat name of 0.1): change the rule, and keep the
+    fusion options set before (every fusion rule has them)."""
+    whole = out.pop("fusion", None)
+    out.pop("fusion.kind", None)
+    if whole is not None and _is_section("fusion", whole):
+        for option, value in _section("fusion", whole)[1].items():
+            _put(out, "fusion", option, value)
+    out["fusion"] = kind
 
 
 def _slot(key: str, value: Any) -> tuple[str | None, str | None]:
