@@ -147,3 +147,37 @@ def test_a_sweeps_scenario_table_reads_as_a_file_and_no_grid_key_shadows_it(tmp_
         with pytest.raises(ConfigError, match=said) as info:
             load_sweep(f)
         assert "[scenario]" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_compare_scenario_file_takes_a_users_kind_and_a_preset(tmp_path):
+    from crnsim.experiments.suite import load_scenario_file
+
+    f = tmp_path / "mine.toml"
+    f.write_text(f'n_cpi = 100\n[sensing]\nkind = "{USER}:FirstNodes"\nfraction = 0.2\n')
+    mine = load_scenario_file(f)
+    assert mine.scenario() == Scenario(n_cpi=100, sensing=f"{USER}:FirstNodes:fraction=0.2")
+    f.write_text('preset = "tight"\nn_cpi = 100\n')
+    assert load_scenario_file(f).scenario() == Scenario.preset("tight", n_cpi=100)
+
+
+def test_info_gain_with_a_noise_that_has_no_typical_variance_is_bad_input(tmp_path):
+    from crnsim.status import ensure_compiled
+    from tests.cli_checks import cli, refused
+
+    cfg = tmp_path / "ig.toml"
+    cfg.write_text(f'n_cpi = 30\nnoise = "{USER}:RangeNoise"\n')
+    out = tmp_path / "out"
+    ensure_compiled()  # its one-time note is not the error line
+    res = cli("run", "--config", cfg, "--policy", "info-gain", "--out", out)
+    refused(res, "RangeNoise", "typical_variance", "info-gain")
+    assert not out.exists()
+
+
+def test_an_unknown_preset_is_blamed_where_it_was_given(tmp_path):
+    from tests.cli_checks import cli, refused
+
+    cfg = tmp_path / "s.toml"
+    cfg.write_text("n_cpi = 30\n")
+    refused(cli("run", "--config", cfg, "--preset", "nope"), "--preset: unknown preset 'nope'")
+    cfg.write_text('preset = "nope"\n')
+    refused(cli("run", "--config", cfg), "s.toml: field 'preset': unknown preset 'nope'")

@@ -20,6 +20,7 @@ from rich.console import Console
 from crnsim import __version__
 from crnsim.cli_guard import fix_columns
 from crnsim.errors import ConfigError
+from crnsim.model.presets import changes as preset_changes
 from crnsim.model.presets import names as preset_names
 from crnsim.policies.registry import from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
@@ -81,6 +82,11 @@ def build_scenario(config: Path | None, *, preset: str | None = None, **override
     """Scenario from an optional preset and TOML file, with command-line overrides that are
     not None."""
     given = {k: v for k, v in overrides.items() if v is not None}
+    if preset is not None:
+        try:
+            preset_changes(preset)  # an unknown --preset is not the file's fault
+        except ConfigError as exc:
+            raise ConfigError(f"--preset: {exc}") from None
     if config is not None:
         return Scenario.from_toml(config, preset=preset, **given)
     if preset is not None:

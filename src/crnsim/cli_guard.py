@@ -24,7 +24,7 @@ from typing import Any, TextIO
 import typer
 from typer.core import TyperGroup
 
-from crnsim.errors import UserCodeError, describe
+from crnsim.errors import ConfigError, UserCodeError, describe
 from crnsim.interrupts import is_real_interrupt, record_interrupts
 
 #: Narrowest ``COLUMNS`` honoured; below it (0, negative, not a number) the width is 80.
@@ -242,6 +242,9 @@ class CrnsimGroup(TyperGroup):
                 raise typer.Exit(130) from None
             _user_error(exc)
             raise typer.Exit(1) from None
+        except ConfigError as exc:  # bad input found while running (a scenario a policy refuses)
+            _say(f"crnsim: error: {' '.join(str(exc).split())}")
+            raise typer.Exit(2) from None
         except (UserCodeError, SystemExit) as exc:  # crnsim never calls sys.exit in a command
             _user_error(exc)
             raise typer.Exit(1) from None

@@ -421,8 +421,13 @@ class Scenario(BaseModel):
             raise ConfigError(
                 f"field 'preset': {named!r} here and {preset!r} given too; give the preset once"
             )
-        name = named if named is not None else preset
-        base = _presets.changes(name) if name is not None else {}
+        if named is not None:
+            try:
+                base = _presets.changes(named)
+            except ConfigError as exc:
+                raise ConfigError(f"field 'preset': {exc}") from None
+        else:
+            base = _presets.changes(preset) if preset is not None else {}
         return cls(**merged(base, data, overrides))
 
 
