@@ -181,3 +181,13 @@ def test_an_unknown_preset_is_blamed_where_it_was_given(tmp_path):
     refused(cli("run", "--config", cfg, "--preset", "nope"), "--preset: unknown preset 'nope'")
     cfg.write_text('preset = "nope"\n')
     refused(cli("run", "--config", cfg), "s.toml: field 'preset': unknown preset 'nope'")
+
+
+def test_components_given_whole_and_a_family_again_is_refused_in_any_order():
+    other = Scenario(capacity=3, observe_prob=0.4)
+    for kw in ({"components": other.components, "capacity": 4},):
+        with pytest.raises(ConfigError, match="field 'capacity': also given in 'components'"):
+            Scenario(**kw)
+        with pytest.raises(ConfigError, match="field 'capacity': also given in 'components'"):
+            Scenario(**dict(reversed(kw.items())))
+    assert Scenario(n_cpi=10).replace(components=other.components) == other.replace(n_cpi=10)

@@ -443,9 +443,14 @@ def _split(data: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         if key == "components":
             if not isinstance(value, Components):
                 raise ConfigError("field 'components': set a family by its own name")
-            parts |= dict(value.items())
+            for name, comp in value.items():
+                if name in parts:
+                    raise ConfigError(f"field {name!r}: also given in 'components'")
+                parts[name] = comp
         elif key in own:
             run[key] = value
+        elif key in parts:  # a family given in 'components' too: neither silently wins
+            raise ConfigError(f"field {key!r}: also given in 'components'")
         else:
             parts[key] = value
     return run, parts

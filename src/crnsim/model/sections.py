@@ -242,7 +242,8 @@ def merged(*layers: Mapping[str, Any]) -> dict[str, Any]:
     defaults; a later section without ``kind`` changes only the options it gives.
     """
     out: dict[str, Any] = {}
-    for layer in layers:
+    for given in layers:
+        layer = _expanded(given)
         _once(layer)
         # A layer's kinds first: its options apply to its own kinds, whatever its order.
         for key, value in sorted(layer.items(), key=lambda kv: not _sets_kind(*kv)):
@@ -296,6 +297,20 @@ def resets(key: str, value: Any) -> bool:
     (a new kind; not the flat name ``fusion``, which changes only the rule, as in 0.1)."""
     flat_fusion = key == "fusion" and isinstance(value, str) and ":" not in value
     return _sets_kind(key, value) and not flat_fusion
+
+
+def _expanded(layer: Mapping[str, Any]) -> dict[str, Any]:
+    """``layer`` with ``components`` (a :class:`Components`) as one section per family;
+    a family also given by its own key is refused."""
+    comps = layer.get("components")
+    if not isinstance(comps, Components):
+        return dict(layer)
+    out = {k: v for k, v in layer.items() if k != "components"}
+    for name, comp in comps.items():
+        if name in out:
+            raise ConfigError(f"field {name!r}: also given in 'components'")
+        out[name] = comp
+    return out
 
 
 def _once(layer: Mapping[str, Any]) -> None:
