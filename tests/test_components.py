@@ -331,3 +331,8 @@ def test_a_suite_scenario_file_takes_sections_and_presets(tmp_path):
         "sensing.fraction": 0.4,
     }
     assert got.scenario() == Scenario.preset("tight", sensing=f"{USER}:FirstNodes:fraction=0.4")
+
+
+def test_get_reads_a_whole_family_too():
+    sc = Scenario(observe_prob=0.3)
+    assert sc.get("sensing") == sc.components.sensing and sc.get("sensing").observe_prob == 0.3

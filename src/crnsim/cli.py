@@ -499,7 +499,7 @@ def warmup(
         bool, typer.Option("--force", metavar="", help="Compile again even if compiled.")
     ] = False,
 ) -> None:
-    """Compile the engine now (once per crnsim version) rather than in the first command.
+    """Compile the engine now (once per version of its code) rather than in the first command.
 
     It compiles what the built-ins need; no command compiles again until crnsim changes."""
     from crnsim.cli_common import run_warmup

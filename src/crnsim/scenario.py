@@ -304,6 +304,8 @@ class Scenario(BaseModel):
         if name not in FAMILY_NAMES:
             raise ConfigError(f"field {key!r}: unknown field")
         comp = self.components.get(name)
+        if not option:  # the whole family: its component
+            return comp
         if option == "kind":
             return kind_of(type(comp))
         if option not in type(comp).model_fields:
