@@ -33,6 +33,7 @@ from crnsim.errors import ConfigError
 from crnsim.model import presets as _presets
 from crnsim.model.base import kind_of
 from crnsim.model.noise import InverseGammaNoise
+from crnsim.model.registry import error_message
 from crnsim.model.sections import (
     FAMILY_NAMES,
     LEGACY,
@@ -484,23 +485,9 @@ def _one_line(exc: ValidationError) -> str:
     """The first error of a pydantic ValidationError as 'field 'x': message'."""
     err = exc.errors()[0]
     loc = ".".join(str(part) for part in err["loc"])
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "extra_forbidden":
-        msg = "unknown field"
-    elif err["type"] in _TYPE_ERRORS:
-        given = err.get("input")
-        shown = repr(given)
-        if len(shown) > 40:
-            shown = shown[:37] + "..."
-        msg = f"{msg}, got {type(given).__name__} {shown}"
+    msg = error_message(err, "unknown field")
     text = f"field {loc!r}: {msg}" if loc else msg
     more = len(exc.errors()) - 1
     if more:
         text += f" (and {more} more)"
     return text.replace("\n", " ")
-
-
-#: Pydantic error types that mean "wrong type" (the message then names the type given).
-_TYPE_ERRORS = frozenset(
-    {"int_type", "float_type", "bool_type", "string_type", "literal_error", "int_from_float"}
-)

@@ -6,10 +6,13 @@ so that both read ``c=2`` the same way.
 
 from __future__ import annotations
 
+import importlib
 import inspect
 import re
 from functools import lru_cache
 from typing import Any
+
+from crnsim.errors import ConfigError
 
 _INT = re.compile(r"^[+-]?\d+$")
 
@@ -55,3 +58,29 @@ def signature(obj: Any) -> inspect.Signature:
         if "unhashable" not in str(exc):
             raise
         return inspect.signature(obj)
+
+
+def first_line(exc: BaseException) -> str:
+    """``Type: the first line of the message`` of an exception."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def import_attr(module: str, attr: str, what: str, unknown: str) -> Any:
+    """``attr`` (dotted) of ``module``, imported for a spec's import path; every failure a
+    one-line :class:`ConfigError` starting with ``what`` (``unknown``: the whole message
+    when ``module`` itself does not exist). Importing runs the module's top-level code."""
+    try:
+        obj: Any = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and module.startswith(exc.name):
+            raise ConfigError(unknown) from None
+        raise ConfigError(f"{what}: cannot import {module}: {first_line(exc)}") from None
+    except (Exception, SystemExit) as exc:  # a module that raises or exits as it is imported
+        raise ConfigError(f"{what}: cannot import {module}: {first_line(exc)}") from None
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ConfigError(f"{what}: module {module} has no {attr!r}") from None
+    return obj

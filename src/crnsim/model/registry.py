@@ -21,7 +21,6 @@ run a component the engine would ignore.
 
 from __future__ import annotations
 
-import importlib
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -32,7 +31,7 @@ from pydantic import ValidationError
 
 from crnsim.errors import ConfigError, qualified_name
 from crnsim.model.base import KINDS, Component, kind_of
-from crnsim.specs import parse_value
+from crnsim.specs import import_attr, parse_value
 
 _NAME = re.compile(r"^[a-z][a-z0-9_-]*$")
 
@@ -124,7 +123,9 @@ class Family:
                 f"unknown {self.name} kind {text!r} (choose from {', '.join(self.available())}, "
                 "or give an import path module:Class)"
             )
-        return self._as_class(_import(module, attr, f"{self.name} kind {text!r}"), text)
+        what = f"{self.name} kind {text!r}"
+        found = import_attr(module, attr, what, f"{what}: no module named {module!r}")
+        return self._as_class(found, text)
 
     def _as_class(self, obj: Any, text: str) -> type[Component]:
         if not (isinstance(obj, type) and issubclass(obj, self.base)):
@@ -185,27 +186,25 @@ class Family:
             raise ConfigError(f"field {self.name!r}: " + said.replace("\n", " ")) from None
 
 
-def _import(module: str, attr: str, what: str) -> Any:
-    try:
-        obj: Any = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and module.startswith(exc.name):
-            raise ConfigError(f"{what}: no module named {module!r}") from None
-        raise ConfigError(f"{what}: cannot import {module}: {type(exc).__name__}") from None
-    except (Exception, SystemExit) as exc:  # a module that raises as it is imported
-        raise ConfigError(f"{what}: cannot import {module}: {type(exc).__name__}: {exc}") from None
-    for part in attr.split("."):
-        try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise ConfigError(f"{what}: module {module} has no {attr!r}") from None
-    return obj
-
-
 #: Pydantic error types that mean "wrong type" (the message then names the type given).
 TYPE_ERRORS = frozenset(
     {"int_type", "float_type", "bool_type", "string_type", "literal_error", "int_from_float"}
 )
+
+
+def error_message(err: Mapping[str, Any], unknown: str) -> str:
+    """A pydantic error's message for one line: ``unknown`` for an unknown field, the type
+    and value given for a wrong type."""
+    msg = str(err["msg"]).removeprefix("Value error, ")
+    if err["type"] == "extra_forbidden":
+        return unknown
+    if err["type"] in TYPE_ERRORS:
+        given = err.get("input")
+        shown = repr(given)
+        if len(shown) > 40:
+            shown = shown[:37] + "..."
+        msg = f"{msg}, got {type(given).__name__} {shown}"
+    return msg
 
 
 def _one_line(
@@ -214,15 +213,7 @@ def _one_line(
     """The first error as ``field 'sensing.coverage': message``, named as the user wrote it."""
     err = exc.errors()[0]
     loc = [str(part) for part in err["loc"]]
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "extra_forbidden":
-        msg = f"not an option of {family_name} kind {kind_of(cls)!r}"
-    elif err["type"] in TYPE_ERRORS:
-        given = err.get("input")
-        shown = repr(given)
-        if len(shown) > 40:
-            shown = shown[:37] + "..."
-        msg = f"{msg}, got {type(given).__name__} {shown}"
+    msg = error_message(err, f"not an option of {family_name} kind {kind_of(cls)!r}")
     option = loc[0] if loc else next((o for o in cls.model_fields if o in msg), None)
     text = msg
     if option is not None:

@@ -36,7 +36,6 @@ Names registered in this process (the built-ins first) take precedence over entr
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import re
 from collections.abc import Callable
@@ -45,7 +44,7 @@ from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from crnsim.errors import ConfigError, is_ours, raise_user_error
-from crnsim.specs import parse_value, signature
+from crnsim.specs import first_line, import_attr, parse_value, signature
 
 #: The entry-point group third-party packages register their policies in.
 ENTRY_POINT_GROUP = "crnsim.policies"
@@ -150,7 +149,7 @@ def lookup(name: str) -> Entry:
     except Exception as exc:
         raise ConfigError(
             f"policy {name!r}: entry point {ep.name} = {ep.value!r} (group {ENTRY_POINT_GROUP}) "
-            f"cannot be loaded: {_one_line(exc)}"
+            f"cannot be loaded: {first_line(exc)}"
         ) from None
     if not callable(factory):
         raise ConfigError(
@@ -167,11 +166,6 @@ def registered_name(factory: object) -> str | None:
         if entry.factory is factory:
             return entry.name
     return None
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 @dataclass(frozen=True)
@@ -261,7 +255,7 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
     try:  # options that do not fit the signature are the spec's fault
         signature(factory).bind(**options)
     except TypeError as exc:
-        raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+        raise ConfigError(f"policy {label!r}: cannot build it: {first_line(exc)}") from None
     except ValueError:  # no signature to check against
         pass
     try:
@@ -270,7 +264,7 @@ def build(factory: Callable[..., Any], options: dict[str, Any], label: str) -> A
         raise _named(exc, label) from None
     except BaseException as exc:  # the constructor's own error: the user's code, named
         if is_ours(factory) and isinstance(exc, TypeError | ValueError):
-            raise ConfigError(f"policy {label!r}: cannot build it: {_one_line(exc)}") from None
+            raise ConfigError(f"policy {label!r}: cannot build it: {first_line(exc)}") from None
         raise_user_error(exc, factory, "__init__" if isinstance(factory, type) else "")
     return check_is_policy(policy, label)
 
@@ -302,23 +296,11 @@ def _named(exc: ConfigError, label: str) -> ConfigError:
 
 
 def _import(module: str, attr: str, text: str) -> Any:
-    try:
-        obj: Any = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and module.startswith(exc.name):
-            raise ConfigError(
-                f"unknown policy {text!r}: {module!r} is neither a registered policy "
-                f"({', '.join(available())}) nor an importable module"
-            ) from None
-        raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
-    except (Exception, SystemExit) as exc:  # a module that raises or exits as it is imported
-        raise ConfigError(f"policy {text!r}: cannot import {module}: {_one_line(exc)}") from None
-    for part in attr.split("."):
-        try:
-            obj = getattr(obj, part)
-        except AttributeError:
-            raise ConfigError(f"policy {text!r}: module {module} has no {attr!r}") from None
-    return obj
+    unknown = (
+        f"unknown policy {text!r}: {module!r} is neither a registered policy "
+        f"({', '.join(available())}) nor an importable module"
+    )
+    return import_attr(module, attr, f"policy {text!r}", unknown)
 
 
 def from_spec(spec: Spec) -> Any:
