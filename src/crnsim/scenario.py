@@ -261,11 +261,6 @@ class Scenario(BaseModel):
         """min(C, M), the number of nodes selected per update period."""
         return min(self.capacity, self.n_nodes)
 
-    @property
-    def is_paper_model(self) -> bool:
-        """Whether every component is the paper's kind (its options may differ)."""
-        return all(type(c) is type(_DEFAULT.get(n)) for n, c in self.components.items())
-
     # --- the flat form ------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """Every setting as a key :class:`Scenario` takes, in crnsim 0.1's field order: the

@@ -470,7 +470,7 @@ def _kind(value: Any, key: str) -> str:
     """The type of a grid value, for the mixed-types check (an int is a float of a float
     field)."""
     if isinstance(value, int) and not isinstance(value, bool):
-        info = Scenario.fields().get(key) or Scenario.field_info_of(key)
+        info = Scenario.field_info_of(key)
         annotation = info.annotation if info is not None else int
         return "float" if annotation is float else "int"
     return type(value).__name__

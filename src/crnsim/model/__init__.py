@@ -34,12 +34,9 @@ from crnsim.model import (
 )
 from crnsim.model.base import Component
 from crnsim.model.registry import Family, families, family
-from crnsim.model.sections import Components, build_components
+from crnsim.model.sections import FAMILY_NAMES, Components, build_components
 
 _ = (targets, sensing, noise, filter, association, fusion, capacity, channel)  # in this order
-
-#: The family names, in the order a scenario lists them.
-FAMILY_NAMES: tuple[str, ...] = tuple(f.name for f in families())
 
 
 def register(family_name: str, cls: type[Component], *, replace: bool = False) -> type[Component]:

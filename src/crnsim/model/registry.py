@@ -141,9 +141,6 @@ class Family:
         self._check_open(obj, text)
         return obj
 
-    def kind_of(self, cls: type[Component]) -> str:
-        return kind_of(cls)
-
     def split(self, text: str) -> tuple[str, dict[str, Any]]:
         """A spec string's kind (or import path) and options."""
         spec = text.strip()

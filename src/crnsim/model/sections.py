@@ -53,10 +53,6 @@ class Components:
         for name in FAMILY_NAMES:
             yield name, self.get(name)
 
-    def specs(self) -> dict[str, str]:
-        """Each family's component as a spec string (``{"sensing": "paper", ...}``)."""
-        return {name: comp.spec() for name, comp in self.items()}
-
 
 FAMILY_NAMES: tuple[str, ...] = tuple(f.name for f in fields(Components))
 
