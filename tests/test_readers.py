@@ -190,6 +190,7 @@ def animation_frame() -> Figure:
 
     res = crnsim.simulate(crnsim.Scenario(n_cpi=120), "aoi", seed=1, trace=True)
     fig, anim = animation_figure(res, max_frames=8)
+    anim._init_draw()  # as saving does: no "deleted without rendering" warning
     anim._func(5)
     return fig
 
