@@ -94,6 +94,7 @@ GOALS = {
     "policy_ratio": 2.0,
     "gospa_ratio": 1.30,
     "compiled_user_ratio": 1.2,
+    "coverage_ratio": 2.0,
 }
 #: Issue 9's notable variants, timed beside every name of ``crnsim.policies.available()``.
 POLICY_VARIANTS = [
@@ -563,6 +564,47 @@ def bench_default_run(quick: bool, problems: list[str]) -> dict[str, Any]:
         + ("yes" if same else "NO")
         + ".\n  The goal (≤ 15 ms) is judged in section 5, over several seeds."
     )
+    return res
+
+
+def bench_coverage(quick: bool) -> dict[str, Any]:
+    """A default run on the paper's network with node positions, disk coverage and range
+    noise, against the paper's default run, interleaved in this process (the goal of a
+    default journal run, ≤ 2× the paper's, holds for its coverage part)."""
+    paper = crnsim.Scenario()
+    disk = crnsim.Scenario(
+        **{"layout.kind": "uniform", "sensing.kind": "disk", "noise.kind": "range"}
+    )
+    crnsim.simulate(paper, "aoi", seed=0)  # warm-up
+    crnsim.simulate(disk, "aoi", seed=0)
+    repeat = 3 if quick else 15
+    ratios, t_paper, t_disk = [], [], []
+    for i in range(repeat):
+        a = timed(lambda i=i: crnsim.simulate(paper, "aoi", seed=i), 1)[0]
+        b = timed(lambda i=i: crnsim.simulate(disk, "aoi", seed=i), 1)[0]
+        t_paper.append(a)
+        t_disk.append(b)
+        ratios.append(b / a)
+    ratio = float(np.median(ratios))
+    res = {
+        "repeats": repeat,
+        "paper_ms": 1e3 * float(np.median(t_paper)),
+        "coverage_ms": 1e3 * float(np.median(t_disk)),
+        "ratio": ratio,
+        "goal_ratio": GOALS["coverage_ratio"],
+        "goal_met": ratio <= GOALS["coverage_ratio"],
+    }
+    print_table(
+        f"2b. Disk coverage and range noise (uniform layout), median of {repeat} seeds",
+        ["", "wall ms"],
+        [
+            ["the paper's default run (aoi)", fmt(res["paper_ms"], 1)],
+            ["  with layout uniform, sensing disk, noise range", fmt(res["coverage_ms"], 1)],
+        ],
+    )
+    verdict = "met" if res["goal_met"] else "NOT met"
+    goal = GOALS["coverage_ratio"]
+    print(f"  Ratio {ratio:.2f}× (per seed, interleaved); goal ≤ {goal:.0f}×: {verdict}")
     return res
 
 
@@ -1305,6 +1347,7 @@ def main() -> None:
     sections = {
         "tracking": lambda: bench_tracking(args.quick, problems),
         "default_run": lambda: bench_default_run(args.quick, problems),
+        "coverage": lambda: bench_coverage(args.quick),
         "reproduce": lambda: bench_reproduce(args.quick, problems),
         "scaling": lambda: bench_scaling(args.quick),
         "aoi_solver": lambda: bench_aoi(args.quick),

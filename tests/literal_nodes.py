@@ -147,6 +147,10 @@ def literal_nodes(
     variance: np.ndarray,
     is_update: list[bool],
     noise: np.random.Generator,
+    *,
+    nodes: np.ndarray | None = None,
+    disk: float | None = None,
+    range_noise: tuple[float, float, float] | None = None,
 ) -> NodeRun:
     """Run every node, CPI by CPI, one track object at a time.
 
@@ -162,12 +166,42 @@ def literal_nodes(
         Whether an update period follows each CPI.
     noise
         The measurement-noise generator, fresh.
+    nodes, disk
+        The nodes' positions and, if ``disk`` is given, the radius within which a node sees
+        a target (in every CPI anew; ``visible`` is then not read).
+    range_noise
+        (σ₀, r, d_min): the variance of each measurement is (σ₀ · max(d, d_min) / r)², d
+        the range from the node (``variance`` is then not read).
+
+    With ``disk``, a target leaves a node's view and may come back: a held track whose node
+    does not see its target misses the CPI (as when the target is gone), a node that sees a
+    target and holds no track of it starts one, and a target that leaves a node's view while
+    live, or comes back into the view of a node still holding its track, makes the node's
+    CPI interesting.
     """
     f, q, h = cv_matrices(sc.dt, sc.process_noise)
     m, tau, n_cpi = sc.n_nodes, sc.track_timeout, sc.n_cpi
+
+    def sees(n: int, j: int, k: int) -> bool:
+        if (n, j) not in positions:
+            return False
+        if disk is None:
+            return bool(visible[j, k])
+        assert nodes is not None
+        px, py = positions[(n, j)]
+        return math.hypot(px - nodes[k][0], py - nodes[k][1]) <= disk
+
+    def sigma(n: int, j: int, k: int) -> float:
+        if range_noise is None:
+            return float(variance[j, k])
+        assert nodes is not None
+        s0, r, d_min = range_noise
+        px, py = positions[(n, j)]
+        d = max(math.hypot(px - nodes[k][0], py - nodes[k][1]), d_min)
+        return (s0 * d / r) ** 2
+
     run = NodeRun()
     held: list[Track] = []
-    tracked: set[int] = set()  # targets whose tracks were started
     last: list[int | None] = [None] * m
     live_at: dict[int, list[int]] = {}
     for cpi, j in sorted(positions):
@@ -177,41 +211,48 @@ def literal_nodes(
         # 1. The timeout.
         still = []
         for tr in held:
-            if (n, tr.target) not in positions:
-                if sc.timeout_unit == "cpi":
+            if sc.timeout_unit == "cpi":
+                # CPI n is a miss if the node does not see the target in it; the τ-th miss
+                # in a row retires the track.
+                if not sees(n, tr.target, tr.node):
                     tr.missed_cpis += 1
-                    gone = tr.missed_cpis >= tau
-                else:
-                    gone = tr.missed_updates >= tau
-                if gone:
-                    tr.retired = n
-                    events[tr.node] = True
-                    continue
+                gone = tr.missed_cpis >= tau
+            else:
+                # τ update periods were missed (counted at the end of update CPIs): retired
+                # in the next CPI, whether or not the target is back in view in it.
+                gone = tr.missed_updates >= tau
+            if gone:
+                tr.retired = n
+                events[tr.node] = True
+                continue
             still.append(tr)
         held = still
         # 2. Predict every held track.
         for tr in held:
             tr.x = f @ tr.x
             tr.p = f @ tr.p @ f.T + q
-        # 3. Start the tracks of the targets first live in this CPI (a target every node that
-        # can see it starts, in its first live CPI), by target then node.
+        # 2b. A target that left a node's view alive, or came back into it: an event.
+        for tr in held:
+            live, before = (n, tr.target) in positions, n > tr.started
+            if live and before and sees(n, tr.target, tr.node) != sees(n - 1, tr.target, tr.node):
+                events[tr.node] = True
+        # 3. Start a track for every node that sees a target and holds no track of it (in
+        # the paper's model: every node that can see a target, in its first live CPI), by
+        # target then node.
+        holding = {(tr.node, tr.target) for tr in held}
         new = []
-        for j in live_at.get(n, []):
-            if j in tracked:
-                continue
-            tracked.add(j)
+        for j in sorted(live_at.get(n, [])):
             for k in range(m):
-                if visible[j, k]:
-                    new.append(
-                        Track(k, j, float(variance[j, k]), n, np.zeros(4), np.zeros((4, 4)), n)
-                    )
+                if (k, j) not in holding and sees(n, j, k):
+                    new.append(Track(k, j, math.nan, n, np.zeros(4), np.zeros((4, 4)), n))
         # 4. Measure, in the order of the noise stream: the held tracks, then the new ones.
         innovation: dict[int, float] = {}
         for tr in held + new:
-            if (n, tr.target) not in positions:
+            if not sees(n, tr.target, tr.node):
                 continue  # coasting
             px, py = positions[(n, tr.target)]
             n1, n2 = noise.standard_normal(2)
+            tr.sigma = sigma(n, tr.target, tr.node)
             sd = math.sqrt(tr.sigma)
             z = np.array([px + n1 * sd, py + n2 * sd])
             run.measured[(n, tr.node, tr.target)] = (float(z[0]), float(z[1]), tr.sigma)

@@ -89,7 +89,6 @@ def fusion_center_literal(
     flag = np.zeros(m, dtype=bool)
     count = np.zeros(m, dtype=int)
     active: dict[int, dict[str, Any]] = {}
-    closed: set[int] = set()
     table: dict[tuple[int, int], int] = {}
     reported_var: dict[tuple[int, int], float] = {}
     out: dict[str, list[Any]] = {
@@ -149,7 +148,7 @@ def fusion_center_literal(
                 var = (
                     nodes.snap_cov[row, 0]
                     if sc.report_variance == "filter"
-                    else nodes.variance[trk]
+                    else nodes.snap_var[row]
                 )
                 reports[k].append((int(nodes.target[trk]), state, nodes.snap_cov[row], float(var)))
         # Retirement.
@@ -157,8 +156,7 @@ def fusion_center_literal(
             now = {j for j, *_ in reports[k]}
             for j in list(active):
                 if table.get((k, j)) == VISIBLE and j not in now:
-                    del active[j]
-                    closed.add(j)
+                    del active[j]  # a later report of j starts a new track
                     for kk in range(m):
                         table.pop((kk, j), None)
                         reported_var.pop((kk, j), None)
@@ -167,8 +165,7 @@ def fusion_center_literal(
         by_id: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
         for k in selected:
             for j, state, cov, _ in reports[k]:
-                if j not in closed:
-                    by_id.setdefault(j, []).append((state, cov))
+                by_id.setdefault(j, []).append((state, cov))
         peaks = []
         for j, items in by_id.items():
             fused = fuse_literal(sc.fusion, items)
@@ -202,7 +199,7 @@ def fusion_center_literal(
                     active[j]["state"], active[j]["cov"] = x, np.array([p[0, 0], p[0, 2], p[2, 2]])
                     active[j]["cov_cpi"] = n
         if hasattr(policy, "observe"):
-            rows_r = [(k, j, v) for k in selected for j, _, _, v in reports[k] if j not in closed]
+            rows_r = [(k, j, v) for k in selected for j, _, _, v in reports[k]]
             policy.observe(
                 Reports(
                     t=t,

@@ -44,7 +44,8 @@ def test_the_paper_scenario_keeps_its_flat_form():
 def test_every_family_has_the_papers_kind_as_default():
     names = [f.name for f in families()]
     assert names == [
-        "targets", "sensing", "noise", "filter", "association", "fusion", "capacity", "channel",
+        "targets", "layout", "sensing", "noise", "filter", "association", "fusion", "capacity",
+        "channel",
     ]  # fmt: skip
     sc = Scenario()
     for fam in families():
@@ -92,8 +93,8 @@ def test_the_three_spellings_make_one_scenario(spellings):
             "field 'sensing.coverage': not an option",
         ),
         ({"sensing.coverage": 0.1}, "field 'sensing.coverage':"),
-        ({"sensing": "disk"}, "field 'sensing': unknown sensing kind 'disk'"),
-        ({"sensing.kind": "disk"}, "field 'sensing.kind': unknown sensing kind"),
+        ({"sensing": "cone"}, "field 'sensing': unknown sensing kind 'cone'"),
+        ({"sensing.kind": "cone"}, "field 'sensing.kind': unknown sensing kind"),
         ({"observe_prob": 2.0}, "field 'observe_prob':"),
         (
             {"sensing": f"{USER}:FirstNodes", "observe_prob": 0.3},

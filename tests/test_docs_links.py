@@ -28,7 +28,7 @@ PUBLIC_MODULES = (
     "crnsim.fusion",
     "crnsim.model",
     "crnsim.model.presets",
-    *(f"crnsim.model.{family}" for family in ("targets", "sensing", "noise", "filter")),
+    *(f"crnsim.model.{family}" for family in ("targets", "layout", "sensing", "noise", "filter")),
     *(f"crnsim.model.{family}" for family in ("association", "fusion", "capacity", "channel")),
     "crnsim.policies",
     "crnsim.experiments",

@@ -23,8 +23,8 @@ def snapshots(rows=(0, 1, 2, 3)) -> Snapshots:
     state = np.array([[10.0 * (t + 1), t, 1.0, -1.0] for t in rows])
     cov = np.array([[1.0 + t, 0.0, 1.0] for t in rows])
     return Snapshots(np.array([7]), np.zeros((1, M), dtype=np.intp),
-                     np.array([0, rows.size]), rows, state, cov, NODE_OF, TARGET_OF,
-                     SIGMA_OF)  # fmt: skip
+                     np.array([0, rows.size]), rows, state, cov, SIGMA_OF[rows], NODE_OF,
+                     TARGET_OF)  # fmt: skip
 
 
 def params(**kw) -> np.ndarray:
@@ -66,14 +66,14 @@ def test_retire_drops_a_visible_track_no_longer_reported_by_a_selected_node():
     assert fc.was_active.tolist() == [0, 1, 0, 1, 0, 0]
 
 
-def test_group_reports_drops_closed_tracks_and_orders_groups_by_id():
+def test_group_reports_reopens_retired_tracks_and_orders_groups_by_id():
     fc, sn = fcm.new_state(M, N_IDS), snapshots((3, 0, 2, 1))
-    fc.closed[0] = True
-    rows = np.array([0, 1, 2, 3], dtype=np.intp)  # targets 2, 0 (closed), 1, 1
+    fc.closed[0] = True  # retired before: reported again, it starts anew
+    rows = np.array([0, 1, 2, 3], dtype=np.intp)  # targets 2, 0 (retired), 1, 1
     n_kept, gid = fcm.group_reports(fc, sn, rows, 4)
-    assert n_kept == 3 and rows[:3].tolist() == [0, 2, 3] and gid.tolist() == [1, 2]
-    assert fc.scratch_ids[1] == 0 and fc.scratch_ids[2] == 1  # id -> its group
-    assert fc.fused.tolist() == [0, 1, 1, 0, 0, 0]
+    assert n_kept == 4 and rows.tolist() == [0, 1, 2, 3] and gid.tolist() == [0, 1, 2]
+    assert fc.scratch_ids[0] == 0 and fc.scratch_ids[1] == 1 and fc.scratch_ids[2] == 2
+    assert fc.fused.tolist() == [1, 1, 1, 0, 0, 0] and not fc.closed.any()
 
 
 @pytest.mark.parametrize(

@@ -19,6 +19,15 @@ OPTIONS = {
     "filter-variance": {"report_variance": "filter", "capacity": 8},
     "update-timeout": {"timeout_unit": "update", "capacity": 3},
     "empty-exit": {"initial_scene": "empty", "retire_on_exit": True, "region_size": 300.0},
+    # Coverage that changes as targets move: retired FC tracks are reported again.
+    "disk-range": {
+        "layout.kind": "uniform",
+        "sensing.kind": "disk",
+        "sensing.coverage": 0.05,
+        "noise.kind": "range",
+        "noise.sigma0": 2.0,
+        "track_timeout": 8,
+    },
 }
 
 #: Every built-in policy, method, age and reward; UCB also with a non-default c.

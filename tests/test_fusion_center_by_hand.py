@@ -48,6 +48,10 @@ def history():
         snap_pos=pos,
         snap_vel=np.ones((track.size, 2)),
         snap_cov=np.tile([1.0, 0.0, 1.0], (track.size, 1)),
+        snap_var=np.array([0.5, 2.0, 4.0])[track],
+        visit_offsets=np.arange(4),
+        visit_start=np.zeros(3, dtype=np.intp),
+        visit_end=np.array([7, 10, 10]),
     )
 
 
@@ -66,7 +70,10 @@ def run(picks, h=None, n_nodes=2, capacity=1, **kw):
     sc = Scenario(n_nodes=n_nodes, capacity=capacity, **kw)
     h = h or history()
     pol = Scripted(picks)
-    tracks = NodeTracks(h.node, h.target, h.variance, h.started, h.last_measured, h.retired)
+    tracks = NodeTracks(
+        h.node, h.target, h.variance, h.started, h.last_measured, h.retired,
+        h.visit_offsets, h.visit_start, h.visit_end,
+    )  # fmt: skip
     block = NodeBlock(
         0,
         11,
@@ -77,6 +84,7 @@ def run(picks, h=None, n_nodes=2, capacity=1, **kw):
         h.snap_track,
         np.column_stack((h.snap_pos, h.snap_vel)),
         h.snap_cov,
+        h.snap_var,
         h.interesting[:, :n_nodes],
     )
     n_periods = len(picks)

@@ -22,11 +22,12 @@ import pandas as pd
 from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
+from matplotlib.patches import Circle, Patch
 
 from crnsim.errors import ConfigError
 from crnsim.files import check_new_file, new_file, os_reason
 from crnsim.linestyles import BY_AXIS
+from crnsim.model.sensing import DiskSensing
 from crnsim.scenario import Scenario
 
 #: CPIs of true path drawn behind each target.
@@ -75,8 +76,10 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
     fig = Figure(figsize=(8.0, 5.0), layout="constrained")
     scene, nodes = fig.subplots(1, 2, width_ratios=(2.2, 1))
     pad = 0.05 * sc.region_size
-    x0, x1 = float(truth["x"].min()) - pad, float(truth["x"].max()) + pad
-    y0, y1 = float(truth["y"].min()) - pad, float(truth["y"].max()) + pad
+    layout = result.trace.get("layout")
+    spots = truth if layout is None else pd.concat([truth[["x", "y"]], layout[["x", "y"]]])
+    x0, x1 = float(spots["x"].min()) - pad, float(spots["x"].max()) + pad
+    y0, y1 = float(spots["y"].min()) - pad, float(spots["y"].max()) + pad
     scene.set_xlim(x0, x1)
     scene.set_ylim(y0, y1)
     scene.set_aspect("equal", adjustable="box")
@@ -104,6 +107,7 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
         else None
     )
     legend_marker: dict[str, Any] = {"linestyle": "none", "markersize": 5}
+    placed = _draw_layout(scene, sc, layout)
     m = sc.n_nodes
     cols = int(np.ceil(np.sqrt(m)))
     gx, gy = np.arange(m) % cols, -(np.arange(m) // cols)
@@ -128,6 +132,7 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
             if has_est
             else []
         ),
+        *placed,
     ]
     # One legend under both panels, so it covers no target and no node.
     fig.legend(
@@ -196,6 +201,32 @@ def animation_figure(result: Any, *, max_frames: int | None = None) -> tuple[Fig
 
     anim = FuncAnimation(fig, draw, frames=len(frames), blit=False, repeat=False)
     return fig, anim
+
+
+def _draw_layout(scene: Any, sc: Scenario, layout: pd.DataFrame | None) -> list[Any]:
+    """The nodes at their positions (numbered triangles) and, for disk sensing, the disk
+    each sees; the legend's handles for them (none without positions)."""
+    if layout is None:
+        return []
+    xy = layout[["x", "y"]].to_numpy(float)
+    scene.scatter(xy[:, 0], xy[:, 1], marker="^", s=30, color="C0", edgecolors="k",
+                  linewidths=0.4, zorder=5)  # fmt: skip
+    for k, (x, y) in enumerate(xy):
+        scene.annotate(str(k), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6)
+    handles: list[Any] = [
+        Line2D([], [], marker="^", color="C0", mec="k", linestyle="none", markersize=5,
+               label="Radar node (number)")
+    ]  # fmt: skip
+    sensing = sc.components.sensing
+    if isinstance(sensing, DiskSensing):
+        r = sensing.radius(sc.region_size)
+        for x, y in xy:
+            scene.add_patch(Circle((x, y), r, fill=False, linestyle="--", linewidth=0.5,
+                                   edgecolor="C0", alpha=0.6, zorder=0))  # fmt: skip
+        handles.append(
+            Line2D([], [], color="C0", linestyle="--", linewidth=0.8, label="What a node sees")
+        )
+    return handles
 
 
 def animate(

@@ -35,7 +35,7 @@ BoolArray = npt.NDArray[np.bool_]
 
 #: The FC's state, id-indexed arrays and the compact list of active ids.
 #:
-#: active, closed : (N,) bool — active FC tracks (𝒩̂) and tracks retired for good;
+#: active, closed : (N,) bool — active FC tracks (𝒩̂) and tracks retired (until reported again);
 #: state (N, 4), cov (N, 3) — fused estimates and factored covariances; age (N,) — Δ_j;
 #: visibility (N, M) int8 — VISIBLE (𝒩_k,FC), NOT_VISIBLE (Ñ_k,FC) or UNKNOWN, a track's
 #: row contiguous; variances (N, M) — last reported variance, NaN unless VISIBLE;
@@ -251,16 +251,16 @@ def clear_reported(fc: Any, sn: Any, rows: IntArray, n_rows: int) -> None:
 
 @njit(inline=True)
 def group_reports(fc: Any, sn: Any, rows: IntArray, n_rows: int) -> tuple[int, Any]:
-    """Step 7's grouping: drops the rows of closed tracks (``rows`` compacted in place) and
-    returns (rows kept, the ids reported, ascending). Marks ``fc.fused``; ``fc.scratch_ids``
-    maps each reported id to its group (its place in the ascending ids)."""
+    """Step 7's grouping: returns (rows kept, the ids reported, ascending); every row is
+    kept. Marks ``fc.fused``; ``fc.scratch_ids`` maps each reported id to its group (its
+    place in the ascending ids). A retired id reported again starts a new track, as any id
+    the FC lacks does (it is no longer ``closed``; in the paper's model it never happens)."""
     slot = fc.scratch_ids
     n_kept = 0
     n_groups = 0
     for r in range(n_rows):
         j = sn.target_of[sn.track[rows[r]]]
-        if fc.closed[j]:
-            continue
+        fc.closed[j] = False
         rows[n_kept] = rows[r]
         if not fc.fused[j]:
             fc.fused[j] = True
@@ -284,7 +284,7 @@ def fill_reports(prm: FloatArray, sn: Any, rows: IntArray, n_kept: int, rep: Any
         trk = sn.track[row]
         rep.node[r] = sn.node_of[trk]
         rep.track_id[r] = sn.target_of[trk]
-        rep.variance[r] = sn.cov[row, 0] if report_filter else sn.sigma_of[trk]
+        rep.variance[r] = sn.cov[row, 0] if report_filter else sn.var[row]
 
 
 @njit(inline=True)
@@ -415,9 +415,10 @@ def apply(
 
     ``selected`` is K[t], already checked. ``sn`` (``crnsim.engine.loop.Snapshots``) holds
     the block's snapshots: rows ``sn.offsets[p] … sn.offsets[p + 1] − 1`` are the tracks the
-    nodes hold after CPI ``sn.cpis[p]``; ``node_of``, ``target_of``, ``sigma_of`` describe
-    each node track. The caller makes sure ``rec`` has room (:func:`has_room`) and ``rep``
-    holds a snapshot's rows. Fills ``rep`` with the reports, for the policy's ``observe``.
+    nodes hold after CPI ``sn.cpis[p]`` (``var``: the variance of each row's last
+    measurement); ``node_of`` and ``target_of`` describe each node track. The caller makes
+    sure ``rec`` has room (:func:`has_room`) and ``rep`` holds a snapshot's rows. Fills
+    ``rep`` with the reports, for the policy's ``observe``.
     The steps run in the order 3, 4, 6, 7, 5, 8 (5's Ñ needs 6's retirements, and its 𝒩
     the reports 7 keeps).
     """

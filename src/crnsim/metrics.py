@@ -169,7 +169,7 @@ def build_tables(
         np.ascontiguousarray(raw.track_pos), float(sc.gospa_cutoff), float(sc.gospa_order), g,
     )  # fmt: skip
     n_targets = truth.count_per_cpi()[raw.cpi]
-    unobservable = truth.count_per_cpi(np.asarray(~truth.visible.any(axis=1)))[raw.cpi]
+    unobservable = truth.coverage.uncovered[raw.cpi]
     periods = pd.DataFrame(
         {
             "t": t,

@@ -39,6 +39,10 @@ class NodeHistory:
     snap_pos: FloatArray
     snap_vel: FloatArray
     snap_cov: FloatArray
+    snap_var: FloatArray
+    visit_offsets: IntArray
+    visit_start: IntArray
+    visit_end: IntArray
     trace: dict[str, pd.DataFrame] | None = None
 
     def snapshot(self, i: int) -> slice:
@@ -81,6 +85,10 @@ def join_blocks(tracks: NodeTracks, blocks: list[NodeBlock], n_nodes: int) -> No
         snap_pos=state[:, :2],
         snap_vel=state[:, 2:],
         snap_cov=cat([b.snap_cov for b in blocks], (0, 3), np.float64),
+        snap_var=cat([b.snap_var for b in blocks], (0,), np.float64),
+        visit_offsets=tracks.visit_offsets,
+        visit_start=tracks.visit_start,
+        visit_end=tracks.visit_end,
         trace=trace,
     )
 

@@ -5,20 +5,19 @@ selects the node (that part lives in :mod:`crnsim.fusion_center`). So the node s
 does not depend on the policy or the capacity, and one pass of it can serve every policy and
 capacity of a seed (common random numbers).
 
-Because assignment is perfect and a node sees a target for its whole life, every track's life
-is known in advance: it starts at the target's first live CPI, is measured in every CPI the
-target is live, then coasts until the timeout τ retires it (:class:`NodeTracks`). The filters
-then run in *blocks* of consecutive CPIs (:class:`NodeStage`): a block's measurements are
-drawn at once, in time-major order (CPI, then track), and one compiled kernel runs the block's
-filter arithmetic over the tracks held at that time. Memory is bounded by one block, however
-long the run, and the results do not depend on the block size (the noise stream is drawn in
-the same order either way; a test checks this).
+Because assignment is perfect and the CPIs in which each node sees each target are known in
+advance (:attr:`crnsim.targets.TargetHistory.coverage`), every track's life is too: it starts
+at the first CPI its node sees the target, is measured in every CPI the node sees it, and
+coasts otherwise until the timeout τ retires it (:class:`NodeTracks`). The filters then run
+in *blocks* of consecutive CPIs (:class:`NodeStage`): a block's measurements are drawn at
+once, in time-major order (CPI, then track), and one compiled kernel
+(:mod:`crnsim.node_kernel`) runs the block's filter arithmetic over the tracks held then.
+Memory is bounded by one block, however long the run, and the results do not depend on the
+block size (the noise stream is drawn in the same order either way; a test checks this).
 """
 
 from __future__ import annotations
 
-import math
-from collections import namedtuple
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -28,9 +27,11 @@ import numpy.typing as npt
 import pandas as pd
 
 from crnsim import kalman
-from crnsim.engine.jit import njit
+from crnsim.model.noise import RangeNoise
+from crnsim.model.sections import reference_range
+from crnsim.node_kernel import NOISE_PAIR, NOISE_RANGE, Filters, Outputs, Tracks, node_block
 from crnsim.scenario import Scenario
-from crnsim.targets import TargetHistory, Truth
+from crnsim.targets import TargetHistory
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -53,10 +54,16 @@ class NodeTracks:
     node, target : (P,) int
         Node holding each track, and the id of the tracked target.
     variance : (P,) float
-        σ_kj of each track's (node, target) pair.
+        σ_kj of each track's (node, target) pair (NaN for noise set per measurement).
     started, last_measured, retired : (P,) int
         CPI of initiation, of the last measurement, and of retirement by the timeout τ
         (``n_cpi`` if still held at the end). A track is held in CPIs ``started … retired − 1``.
+    visit_offsets : (P + 1,) int
+        Track t is measured in the visits ``visit_offsets[t] … visit_offsets[t + 1] − 1``.
+    visit_start, visit_end : (V,) int
+        First and last CPI of each visit (:mod:`crnsim.coverage`), track by track, in time
+        order: the CPIs in which the track's node sees its target. A track of the paper's
+        sensing has one visit, its target's whole life.
     """
 
     node: IntArray
@@ -65,6 +72,9 @@ class NodeTracks:
     started: IntArray
     last_measured: IntArray
     retired: IntArray
+    visit_offsets: IntArray
+    visit_start: IntArray
+    visit_end: IntArray
 
     @property
     def size(self) -> int:
@@ -88,207 +98,63 @@ def _timeouts(sc: Scenario, last_measured: IntArray, is_update: BoolArray) -> In
 
 
 def node_tracks(scenario: Scenario, truth: TargetHistory, is_update: BoolArray) -> NodeTracks:
-    """The life of every node track of a run (no filtering yet)."""
-    seen = truth.visible & (truth.n_rows > 0)[:, None]
-    tgt, node = np.nonzero(seen)
-    order = np.lexsort((node, tgt, truth.first[tgt]))
+    """Every node track of a run, from the visits of :attr:`TargetHistory.coverage` (no
+    filtering yet).
+
+    A node's track of a target starts at the first CPI it sees it and is measured in every
+    CPI it sees it; when the target leaves its view, the track coasts, and the timeout τ
+    retires it unless the target comes back into view first (the track then goes on). A
+    visit after the retirement starts a new track.
+    """
+    cov = truth.coverage
+    retire = _timeouts(scenario, cov.end, is_update)  # if the visit were the track's last
+    # A visit goes on the track of the visit before if the track is still held when it
+    # starts. In CPIs, CPI l + τ is the τ-th miss only if the target is not in view then; in
+    # update periods, the track is retired in the CPI after the τ-th missed one, in view or
+    # not.
+    held_until = retire + (1 if scenario.timeout_unit == "cpi" else 0)
+    same = (cov.target[1:] == cov.target[:-1]) & (cov.node[1:] == cov.node[:-1])
+    begins = np.ones(cov.size, dtype=np.bool_)
+    begins[1:] = ~(same & (cov.start[1:] < held_until[:-1]))
+    head = np.flatnonzero(begins)  # each track's first visit, in (target, node) order
+    tail = np.append(head[1:] - 1, cov.size - 1)[: head.size].astype(np.intp)
+    tgt, node = cov.target[head], cov.node[head]
+    order = np.lexsort((node, tgt, cov.start[head]))  # initiation, then target, then node
+    counts = (tail - head + 1)[order]
+    # The visits, track by track in the new order (each track's are contiguous already).
+    visits = np.repeat(head[order] - np.cumsum(counts) + counts, counts) + np.arange(
+        int(counts.sum()), dtype=np.intp
+    )
     tgt, node = tgt[order].astype(np.intp), node[order].astype(np.intp)
-    last_measured = truth.last[tgt].astype(np.intp)
     return NodeTracks(
         node=node,
         target=tgt,
         variance=truth.variance[tgt, node],
-        started=truth.first[tgt].astype(np.intp),
-        last_measured=last_measured,
-        retired=_timeouts(scenario, last_measured, is_update),
+        started=cov.start[head][order].astype(np.intp),
+        last_measured=cov.end[tail][order].astype(np.intp),
+        retired=retire[tail][order],
+        visit_offsets=np.concatenate(([0], np.cumsum(counts))).astype(np.intp),
+        visit_start=cov.start[visits].astype(np.intp),
+        visit_end=cov.end[visits].astype(np.intp),
     )
 
 
-# The compiled kernel's arguments, grouped by what travels together.
-_Tracks = namedtuple("_Tracks", "node target variance started last_measured retired")
-#: held: the held tracks, ascending, ``held[:counters[0]]``; counters[1]: tracks begun.
-_Filters = namedtuple("_Filters", "state cov held counters last_event innov_now")
-_Outputs = namedtuple(
-    "_Outputs",
-    "snap_offsets snap_track snap_state snap_cov last_event interesting "
-    "trace_cpi trace_track trace_state trace_innov meas_cpi meas_track z",
-)
-
-
-@njit(inline=True)
-def _retire(
-    tr: _Tracks, st: _Filters, out: _Outputs, n_held: int, n: int, n0: int, n_cpi: int
-) -> int:
-    """Drop the held tracks the timeout retires in CPI ``n`` (a track is held in CPIs
-    started … retired − 1), marking their nodes' CPI interesting; the number still held."""
-    held = st.held
-    kept = 0
-    for h in range(n_held):
-        t = held[h]
-        if tr.retired[t] <= n:
-            if tr.retired[t] == n and n < n_cpi:
-                k = tr.node[t]
-                st.last_event[k] = n
-                out.interesting[n - n0, k] = True
-        else:
-            held[kept] = t
-            kept += 1
-    return kept
-
-
-@njit(inline=True)
-def _start(tr: _Tracks, st: _Filters, n_held: int, n: int) -> int:
-    """Append the tracks started in CPI ``n`` (the next numbers, in order of initiation) to
-    the held ones; the number now held."""
-    while st.counters[1] < tr.started.shape[0] and tr.started[st.counters[1]] == n:
-        st.held[n_held] = st.counters[1]
-        st.counters[1] += 1
-        n_held += 1
-    return n_held
-
-
-@njit(inline=True)
-def _measure(
-    tr: _Tracks,
-    st: _Filters,
-    truth: Truth,
-    noise: FloatArray,
-    out: _Outputs,
-    span: IntArray,
-    n: int,
-    r: int,
-    params: FloatArray,
-    trace: bool,
-) -> int:
-    """Measure the held tracks ``span[0] … span[2] − 1`` still measured in CPI ``n``: z =
-    truth + noise·√σ, noise rows from ``r`` on, in track order; a new track (from
-    ``span[1]`` on) starts at rest at z, an old one is updated and flags an innovation
-    ≥ d_I. Returns the next noise row."""
-    threshold, vmax2, n0 = params[4], params[5], span[3]
-    for h in range(span[0], span[2]):
-        t = st.held[h]
-        if tr.last_measured[t] < n:
-            continue
-        j = tr.target[t]
-        row = truth.rows_start[j] + (n - truth.first[j])
-        sd = math.sqrt(tr.variance[t])
-        zx = truth.position[row, 0] + noise[r, 0] * sd
-        zy = truth.position[row, 1] + noise[r, 1] * sd
-        if trace:
-            out.z[r, 0] = zx
-            out.z[r, 1] = zy
-            out.meas_cpi[r] = n
-            out.meas_track[r] = t
-        r += 1
-        k = tr.node[t]
-        if h >= span[1]:  # a new track
-            st.state[t, 0] = zx
-            st.state[t, 1] = zy
-            st.state[t, 2] = 0.0
-            st.state[t, 3] = 0.0
-            st.cov[t, 0] = tr.variance[t]
-            st.cov[t, 1] = 0.0
-            st.cov[t, 2] = vmax2
-            st.last_event[k] = n
-            out.interesting[n - n0, k] = True
-        else:
-            innovation = kalman.update_row(st.state, st.cov, t, zx, zy, tr.variance[t])
-            st.innov_now[t] = innovation
-            if innovation >= threshold:
-                st.last_event[k] = n
-                out.interesting[n - n0, k] = True
-    return r
-
-
-@njit(inline=True)
-def _trace_held(st: _Filters, out: _Outputs, n_held: int, n: int, row: int) -> int:
-    """Copy the held tracks' states and innovations of CPI ``n`` into the trace from
-    ``row`` on; the next trace row."""
-    for h in range(n_held):
-        t = st.held[h]
-        out.trace_cpi[row] = n
-        out.trace_track[row] = t
-        for c in range(4):
-            out.trace_state[row, c] = st.state[t, c]
-        out.trace_innov[row] = st.innov_now[t]
-        st.innov_now[t] = np.nan
-        row += 1
-    return row
-
-
-@njit(inline=True)
-def _snapshot(st: _Filters, out: _Outputs, n_held: int, p: int, snap: int) -> int:
-    """Update period ``p`` of the block: the held tracks into the snapshot from row
-    ``snap`` on, and each node's last interesting CPI; the next snapshot row."""
-    out.snap_offsets[p] = snap
-    for h in range(n_held):
-        t = st.held[h]
-        out.snap_track[snap] = t
-        for c in range(4):
-            out.snap_state[snap, c] = st.state[t, c]
-        for c in range(3):
-            out.snap_cov[snap, c] = st.cov[t, c]
-        snap += 1
-    for k in range(st.last_event.shape[0]):
-        out.last_event[p, k] = st.last_event[k]
-    return snap
-
-
-@njit
-def _node_block(
-    tr: _Tracks,
-    st: _Filters,
-    truth: Truth,
-    noise: FloatArray,
-    out: _Outputs,
-    is_update: BoolArray,
-    n0: int,
-    n1: int,
-    params: FloatArray,
-    trace: bool,
-) -> None:
-    """Run the node filters over CPIs ``n0 … n1 − 1``, in place.
-
-    ``params`` is (dt, q_pp, q_pv, q_vv, d_I, v_max², n_cpi). In each CPI: drop the tracks the
-    timeout retires; predict the held ones; update those measured (z = truth + noise·√σ,
-    the noise rows taken in order: CPI, then track); start the new ones (tracks
-    ``counters[1]`` on) at their first measurement, at rest; mark the interesting CPIs (an
-    initiation, a retirement, an innovation ≥ d_I); after an update CPI, copy the held
-    tracks into the snapshot and each node's last interesting CPI into ``out.last_event``.
-    """
-    dt, qpp, qpv, qvv = params[0], params[1], params[2], params[3]
-    n_cpi = int(params[6])
-    n_held = st.counters[0]
-    p = 0
-    snap = 0
-    trace_row = 0
-    r = 0
-    span = np.empty(4, dtype=np.intp)  # measured held[span[0]:span[2]], new from span[1]; n0
-    for n in range(n0, n1):
-        n_held = _retire(tr, st, out, n_held, n, n0, n_cpi)
-        for h in range(n_held):
-            kalman.predict_row(st.state, st.cov, st.held[h], dt, qpp, qpv, qvv)
-        # The measured tracks, ascending: the held ones still measured, then the new ones.
-        n_old = n_held
-        n_held = _start(tr, st, n_held, n)
-        span[0], span[1], span[2], span[3] = 0, n_old, n_held, n0
-        r = _measure(tr, st, truth, noise, out, span, n, r, params, trace)
-        if trace:
-            trace_row = _trace_held(st, out, n_held, n, trace_row)
-        if is_update[n]:
-            snap = _snapshot(st, out, n_held, p, snap)
-            p += 1
-    out.snap_offsets[p] = snap
-    st.counters[0] = n_held
+def _noise_params(sc: Scenario) -> tuple[float, float, float]:
+    """(noise kind, σ₀²/r², d_min²) for the kernel's ``params``."""
+    noise = sc.components.noise
+    if isinstance(noise, RangeNoise):
+        return (NOISE_RANGE, *noise.terms(reference_range(sc.components)))
+    return NOISE_PAIR, 0.0, 0.0
 
 
 def _outputs(n_periods: int, n_snap: int, m: int, n_cpis: int, n_trace: int, n_meas: int) -> Any:
     """The kernel's output arrays for a block, zeroed (``_Outputs``)."""
-    return _Outputs(
+    return Outputs(
         np.zeros(n_periods + 1, dtype=np.intp),
         np.zeros(n_snap, dtype=np.intp),
         np.zeros((n_snap, 4)),
         np.zeros((n_snap, 3)),
+        np.zeros(n_snap),
         np.zeros((n_periods, m), dtype=np.intp),
         np.zeros((n_cpis, m), dtype=np.bool_),
         np.zeros(n_trace, dtype=np.intp),
@@ -298,6 +164,7 @@ def _outputs(n_periods: int, n_snap: int, m: int, n_cpis: int, n_trace: int, n_m
         np.zeros(n_meas, dtype=np.intp),
         np.zeros(n_meas, dtype=np.intp),
         np.zeros((n_meas, 2)),
+        np.zeros(n_meas),
     )
 
 
@@ -311,7 +178,7 @@ def _trace_tables(tr: NodeTracks, out: Any) -> dict[str, pd.DataFrame]:
                 "target_id": tr.target[out.meas_track],
                 "zx": out.z[:, 0],
                 "zy": out.z[:, 1],
-                "variance": tr.variance[out.meas_track],
+                "variance": out.meas_var,
             }
         ),
         "node_tracks": pd.DataFrame(
@@ -350,6 +217,8 @@ class NodeBlock:
         Filtered state [x, y, vx, vy].
     snap_cov : (S, 3) float
         Factored covariance (p_pp, p_pv, p_vv); the full one is ``B ⊗ I₂`` (kalman.py).
+    snap_var : (S,) float
+        The variance of the track's last measurement (σ_kj for the paper's noise).
     interesting : (end_cpi − first_cpi, M) bool
         Whether node k's CPI was interesting.
     """
@@ -363,6 +232,7 @@ class NodeBlock:
     snap_track: IntArray
     snap_state: FloatArray
     snap_cov: FloatArray
+    snap_var: FloatArray
     interesting: BoolArray
     trace: dict[str, pd.DataFrame] | None = None
 
@@ -403,18 +273,28 @@ class NodeStage:
             block_cpis = int(np.clip(BLOCK_ROWS / per_cpi, 8, 4096))
         self.block_cpis = max(int(block_cpis), 1)
         self.update_cpis = np.flatnonzero(self.is_update).astype(np.intp)
-        self._tracks = _Tracks(
-            tr.node, tr.target, tr.variance, tr.started, tr.last_measured, tr.retired
+        self._tracks = Tracks(
+            tr.node,
+            tr.target,
+            tr.variance,
+            tr.started,
+            tr.retired,
+            tr.visit_offsets,
+            tr.visit_start,
+            tr.visit_end,
         )
         self._truth = truth.arrays
         p = tr.size
-        self._filters = _Filters(
+        self._filters = Filters(
             np.zeros((p, 4)),
             np.zeros((p, 3)),
             np.zeros(p, dtype=np.intp),
             np.zeros(2, dtype=np.intp),
             np.full(sc.n_nodes, NEVER, dtype=np.intp),
             np.full(p, np.nan),
+            np.zeros(p, dtype=np.intp),
+            np.full(p, np.nan),
+            np.zeros(p, dtype=np.bool_),
         )
         self._params = np.array(
             [
@@ -423,12 +303,19 @@ class NodeStage:
                 sc.flag_threshold,
                 sc.speed_max**2,
                 sc.n_cpi,
+                *_noise_params(sc),
             ],
             dtype=np.float64,
         )
+        self._nodes = (
+            np.zeros((sc.n_nodes, 2)) if truth.nodes is None else np.ascontiguousarray(truth.nodes)
+        )
         self._retired_sorted = np.sort(tr.retired)
-        self._begun = 0  # tracks started before the next block
-        self._pending = np.zeros(0, dtype=np.intp)  # started tracks still to be measured
+        # Measurements before CPI n, for n = 0 … n_cpi: a block's count is a difference.
+        delta = np.zeros(sc.n_cpi + 1, dtype=np.intp)
+        np.add.at(delta, tr.visit_start, 1)
+        np.add.at(delta, tr.visit_end + 1, -1)
+        self._measured_before = np.concatenate(([0], np.cumsum(np.cumsum(delta[:-1]))))
 
     def __iter__(self) -> Iterator[NodeBlock]:
         n_cpi = self.scenario.n_cpi
@@ -438,17 +325,7 @@ class NodeStage:
     def _block(self, n0: int, n1: int) -> NodeBlock:
         tr, sc = self.tracks, self.scenario
         m = sc.n_nodes
-        # Measurements in this block: tracks started before n1, last measured at n0 or later.
-        begun = int(np.searchsorted(tr.started, n1, side="left"))
-        cand = np.concatenate((self._pending, np.arange(self._begun, begun, dtype=np.intp)))
-        cand = cand[tr.last_measured[cand] >= n0]
-        self._begun = begun
-        self._pending = cand[tr.last_measured[cand] >= n1]
-        n_meas = int(
-            (
-                np.minimum(tr.last_measured[cand], n1 - 1) - np.maximum(tr.started[cand], n0) + 1
-            ).sum()
-        )
+        n_meas = int(self._measured_before[n1] - self._measured_before[n0])
         # Drawn at once, in the order the kernel takes them (CPI, then track): the stream
         # does not depend on the block size.
         noise = self.rng.standard_normal((n_meas, 2))
@@ -470,7 +347,7 @@ class NodeStage:
                 ).sum()
             )
         out = _outputs(ucpis.size, n_snap, m, n1 - n0, n_trace, n_meas if self.trace else 0)
-        _node_block(
+        node_block(
             self._tracks,
             self._filters,
             self._truth,
@@ -480,6 +357,7 @@ class NodeStage:
             n0,
             n1,
             self._params,
+            self._nodes,
             self.trace,
         )
         trace = _trace_tables(tr, out) if self.trace else None
@@ -493,6 +371,7 @@ class NodeStage:
             snap_track=out.snap_track,
             snap_state=out.snap_state,
             snap_cov=out.snap_cov,
+            snap_var=out.snap_var,
             interesting=out.interesting,
             trace=trace,
         )

@@ -39,6 +39,7 @@ from crnsim.model.sections import (
     LEGACY,
     Components,
     build_components,
+    check_together,
     field_info,
     flat_items,
     merged,
@@ -126,6 +127,7 @@ class Scenario(BaseModel):
             super().__init__(**run, components=build_components(parts) if parts else _DEFAULT)
         except ValidationError as exc:
             raise ConfigError(_one_line(exc)) from None
+        check_together(self.components, self.n_nodes)
 
     # --- the flat names of crnsim 0.1 (options of the paper's components) -------------------
     def _option(self, name: str) -> Any:

@@ -70,7 +70,8 @@ class RunResult:
         Per node: ``node``, ``times_selected``, ``times_available``, ``frac_selected``,
         ``frac_available``.
     trace : dict of DataFrame or None
-        With ``trace=True``: per-CPI ``truth``, ``measurements``, ``node_tracks``, ``flags``.
+        With ``trace=True``: per-CPI ``truth``, ``measurements``, ``node_tracks``, ``flags``;
+        and ``layout`` (``node``, ``x``, ``y``: the nodes' positions) when they have any.
     tracks : DataFrame
         One row per (update period, FC track), every active track: ``t``, ``track_id``,
         ``false`` (its target is dead: a false track to GOSPA), ``error`` (m; NaN when
@@ -364,6 +365,9 @@ def run_fusion_center(
         history.started,
         history.last_measured,
         history.retired,
+        history.visit_offsets,
+        history.visit_start,
+        history.visit_end,
     )
     block = NodeBlock(
         first_cpi=0,
@@ -375,6 +379,7 @@ def run_fusion_center(
         snap_track=history.snap_track,
         snap_state=np.ascontiguousarray(np.column_stack((history.snap_pos, history.snap_vel))),
         snap_cov=history.snap_cov,
+        snap_var=history.snap_var,
         interesting=history.interesting,
     )
     run = FCRun(
@@ -421,6 +426,10 @@ def _result(
                 }
             ),
         }
+        if truth.nodes is not None:
+            tables["layout"] = pd.DataFrame(
+                {"node": np.arange(m), "x": truth.nodes[:, 0], "y": truth.nodes[:, 1]}
+            )
     return RunResult(
         scenario=sc,
         policy=policy_name(policy),

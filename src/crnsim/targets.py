@@ -20,9 +20,12 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from crnsim.coverage import Coverage, dynamic_coverage, static_coverage
 from crnsim.engine.jit import njit
 from crnsim.errors import UserCodeError, qualified_name, raise_user_error
 from crnsim.model import family
+from crnsim.model.layout import check_positions
+from crnsim.model.sections import region_of
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -54,14 +57,22 @@ class TargetHistory:
         CPI in which it retired (``last + 1``); ``n_cpi`` if it outlived the run.
     visible : (N, M) bool
         Whether node k can see target j, for its whole life (the sensing component's
-        :meth:`~crnsim.model.sensing.Sensing.visible`; the paper's: probability p_o).
+        :meth:`~crnsim.model.sensing.Sensing.visible`; the paper's: probability p_o); for a
+        dynamic sensing kind, whether it ever can.
     variance : (N, M) float
         σ_kj, per-axis measurement variance (m²) (the noise component's
-        :meth:`~crnsim.model.noise.Noise.variance`; the paper's: InverseGamma(a, b)).
+        :meth:`~crnsim.model.noise.Noise.variance`; the paper's: InverseGamma(a, b)); NaN
+        for a noise kind that sets it per measurement (``range``).
     rows_start : (N,) int
         First row of each target in the row arrays.
     position, velocity : (R, 2) float
         Position (m) and velocity (m/s) after the scene step of each live CPI.
+    coverage : Coverage
+        When each node can see each target (:mod:`crnsim.coverage`): one visit per visible
+        pair for a sensing kind decided at birth, the runs of CPIs in view for a dynamic
+        one (``visible`` is then whether the pair ever meets).
+    nodes : (M, 2) float or None
+        The nodes' positions (m) (the ``layout`` component's), None without positions.
     """
 
     n_cpi: int
@@ -73,6 +84,8 @@ class TargetHistory:
     rows_start: IntArray
     position: FloatArray
     velocity: FloatArray
+    coverage: Coverage
+    nodes: FloatArray | None = None
 
     @property
     def arrays(self) -> Truth:
@@ -104,11 +117,8 @@ class TargetHistory:
 
     def count_per_cpi(self, mask: BoolArray | None = None) -> IntArray:
         """(n_cpi,) number of live targets in each CPI (restricted to ``mask`` if given)."""
-        keep = self.n_rows > 0 if mask is None else (self.n_rows > 0) & mask
-        delta = np.zeros(self.n_cpi + 1, dtype=np.intp)
-        np.add.at(delta, self.first[keep], 1)
-        np.add.at(delta, self.last[keep] + 1, -1)
-        return np.cumsum(delta[:-1])
+        every = np.ones(self.n_targets, dtype=np.bool_)
+        return _live_count(self.first, self.last, self.n_cpi, every if mask is None else mask)
 
     def truth_table(self) -> pd.DataFrame:
         """One row per (CPI, live target): ``cpi``, ``target_id``, ``x``, ``y``, ``vx``, ``vy``."""
@@ -146,8 +156,9 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     n = born.size
     start_pos = rng.uniform(0.0, sc.region_size, (n, 2))
     start_vel = _draw_velocity(rng, n, sc)
-    visible = _drawn(sc.components.sensing, "visible", rng, start_pos, m)
-    variance = _drawn(sc.components.noise, "variance", rng, start_pos, m)
+    comps = sc.components
+    visible = _drawn(comps.sensing, "visible", rng, start_pos, m)
+    variance = _drawn(comps.noise, "variance", rng, start_pos, m)
     # Number of scene steps (move-turn-retire) a target takes until its retirement, the
     # first success of a Bernoulli(p_r) per step; the initial scene steps from CPI 0, a
     # target born in CPI b from CPI b + 1.
@@ -183,6 +194,14 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
             n_rows = np.maximum(last - first + 1, 0)
             rows_start = (np.cumsum(n_rows) - n_rows).astype(np.intp)
 
+    nodes = _positions(comps.layout, rng, m, region_of(comps))
+    if comps.sensing.dynamic:
+        coverage, visible = dynamic_coverage(
+            comps.sensing, nodes, m, region_of(comps), first, n_rows, position, n_cpi
+        )
+    else:
+        unseen = _live_count(first, last, n_cpi, ~visible.any(axis=1))
+        coverage = static_coverage(visible, first, last, unseen)
     return TargetHistory(
         n_cpi=n_cpi,
         born=born,
@@ -193,12 +212,34 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
         rows_start=rows_start,
         position=position,
         velocity=velocity,
+        coverage=coverage,
+        nodes=nodes,
     )
+
+
+def _live_count(first: IntArray, last: IntArray, n_cpi: int, mask: BoolArray) -> IntArray:
+    """(n_cpi,) number of targets in ``mask`` live in each CPI."""
+    keep = (last >= first) & mask
+    delta = np.zeros(n_cpi + 1, dtype=np.intp)
+    np.add.at(delta, first[keep], 1)
+    np.add.at(delta, last[keep] + 1, -1)
+    return np.cumsum(delta[:-1])
+
+
+def _positions(
+    comp: Any, rng: np.random.Generator, n_nodes: int, region_size: float
+) -> FloatArray | None:
+    """The layout component's node positions, from its own stream, checked."""
+    try:
+        out = comp.positions(_own_stream(rng, "layout"), n_nodes, region_size)
+    except BaseException as exc:
+        raise_user_error(exc, comp, "positions")
+    return check_positions(comp, out, n_nodes)
 
 
 #: The spawn key that makes a component's own stream out of the scene stream's seed (far from
 #: any child a run spawns).
-_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1}
+_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1, "layout": (1 << 40) + 2}
 
 
 def _own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:
@@ -228,11 +269,15 @@ def _drawn(comp: Any, method: str, rng: np.random.Generator, position: FloatArra
         # the targets' lifetimes and turns are the paper's (common random numbers).
         fam = family(comp.family)
         getattr(fam.lookup(fam.default)(), method)(rng, position, m)
+    n = position.shape[0]
+    if method == "visible" and comp.dynamic:  # decided CPI by CPI (crnsim.coverage)
+        return np.zeros((n, m), dtype=np.bool_)
+    if method == "variance" and comp.per_measurement:  # set by the node stage
+        return np.full((n, m), np.nan)
     try:
         out = getattr(comp, method)(stream, position.copy(), m)
     except BaseException as exc:
         raise_user_error(exc, comp, method)
-    n = position.shape[0]
     where = f"{qualified_name(comp)}.{method}"
     arr = np.asarray(out)
     if arr.shape != (n, m):

@@ -36,9 +36,7 @@ IntArray = npt.NDArray[np.intp]
 
 
 #: One block of the node stage as the kernels take it, plus each node track's description.
-Snapshots = namedtuple(
-    "Snapshots", "cpis last_event offsets track state cov node_of target_of sigma_of"
-)
+Snapshots = namedtuple("Snapshots", "cpis last_event offsets track state cov var node_of target_of")
 
 
 def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
@@ -49,9 +47,9 @@ def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
         block.snap_track,
         block.snap_state,
         block.snap_cov,
+        block.snap_var,
         tracks.node,
         tracks.target,
-        tracks.variance,
     )
 
 

@@ -4,6 +4,7 @@
 family         what it decides                            paper's kind        open
 =============  =========================================  ==================  ======
 targets        how targets are born, move and retire      ``paper``           no
+layout         where the radar nodes are                  ``none``            yes
 sensing        which node can see which target            ``paper``           yes
 noise          each measurement's error                   ``inverse-gamma``   yes
 filter         the node's tracker                         ``kf``              no
@@ -13,7 +14,7 @@ capacity       how many reports the FC takes per period   ``fixed``           no
 channel        what happens to a report on its way        ``perfect``         no
 =============  =========================================  ==================  ======
 
-The selection policy is the ninth family; it has its own registry
+The selection policy is the tenth family; it has its own registry
 (:mod:`crnsim.policies`). A scenario holds one component of each family
 (``Scenario().components.sensing``); the paper's is each family's default.
 """
@@ -28,6 +29,7 @@ from crnsim.model import (
     channel,
     filter,
     fusion,
+    layout,
     noise,
     sensing,
     targets,
@@ -36,7 +38,7 @@ from crnsim.model.base import Component
 from crnsim.model.registry import Family, families, family
 from crnsim.model.sections import FAMILY_NAMES, Components, build_components
 
-_ = (targets, sensing, noise, filter, association, fusion, capacity, channel)  # in this order
+_ = (targets, layout, sensing, noise, filter, association, fusion, capacity, channel)  # in order
 
 
 def register(family_name: str, cls: type[Component], *, replace: bool = False) -> type[Component]:

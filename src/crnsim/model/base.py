@@ -38,6 +38,8 @@ class Component(BaseModel):
         run's seed: changing this component changes no other draw), or ``"scene"`` (the
         scene stream, at the place the paper's run draws it; the paper's components only,
         so that their runs keep their results).
+    needs_positions : bool
+        Whether it needs the nodes' positions (a ``layout`` other than ``none``).
     """
 
     model_config = ConfigDict(
@@ -48,6 +50,7 @@ class Component(BaseModel):
     kind: ClassVar[str] = ""
     aliases: ClassVar[dict[str, str]] = {}
     stream: ClassVar[str] = "own"
+    needs_positions: ClassVar[bool] = False
 
     @classmethod
     def __pydantic_init_subclass__(cls, **kwargs: Any) -> None:

@@ -1,8 +1,11 @@
 """The ``noise`` family: the error of each node's measurements of a target.
 
 ``inverse-gamma``: each (node, target) pair measures with per-axis variance σ_kj ~
-InverseGamma(a, b), drawn at the target's birth. The family is open: a subclass of
-:class:`Noise` with a ``variance`` method runs in the engine (docs/components.md).
+InverseGamma(a, b), drawn at the target's birth. ``range``: the standard deviation grows
+with the distance d from the node, σ(d) = σ₀ d / r, measurement by measurement (it needs node
+positions: a ``layout``). The family is open: a subclass of :class:`Noise` with a
+``variance`` method (one variance per pair, drawn at birth) runs in the engine
+(docs/components.md).
 """
 
 from __future__ import annotations
@@ -24,6 +27,10 @@ class Noise(Component):
     """Base of the ``noise`` family: subclass it and define :meth:`variance`."""
 
     family = "noise"
+    #: Whether the variance changes measurement by measurement (computed in the node stage's
+    #: compiled kernel; crnsim's ``range`` kind only in this version) rather than once per
+    #: (node, target) pair by :meth:`variance`.
+    per_measurement: ClassVar[bool] = False
 
     def variance(self, rng: np.random.Generator, position: FloatArray, n_nodes: int) -> FloatArray:
         """Per-axis measurement variance σ_kj (m²) of each (target, node) pair.
@@ -71,9 +78,49 @@ class InverseGammaNoise(Noise):
         return b / (a - 1.0) if a > 1.0 else b / (a + 1.0)
 
 
+class RangeNoise(Noise):
+    """σ(d) = σ₀ d / r: noise that grows with the range d from the node (the journal's)."""
+
+    kind = "range"
+    per_measurement = True
+    needs_positions = True
+
+    sigma0: float = Field(
+        0.01,
+        gt=0.0,
+        le=1e6,
+        description="sigma_0, the per-axis standard deviation (m) at the reference range r.",
+    )
+    reference: float | None = Field(
+        None,
+        gt=0.0,
+        le=1e9,
+        description="r, the reference range (m); default: the disk sensing's radius.",
+    )
+    min_range: float = Field(
+        1.0,
+        gt=0.0,
+        le=1e9,
+        description="Ranges below it count as it (m), so that no measurement is exact.",
+    )
+
+    def variance(self, rng: np.random.Generator, position: FloatArray, n_nodes: int) -> FloatArray:
+        raise NotImplementedError("range noise is per measurement: the node stage computes it")
+
+    def terms(self, reference: float) -> tuple[float, float]:
+        """(σ₀² / r², d_min²): a measurement at range d has variance (σ₀²/r²)·max(d², d_min²)."""
+        return self.sigma0**2 / reference**2, self.min_range**2
+
+    @property
+    def typical_variance(self) -> float:
+        """σ₀²/2, the mean variance of a target uniform in the disk of radius r."""
+        return self.sigma0**2 / 2.0
+
+
 FAMILY = add_family(
     Family("noise", Noise, "inverse-gamma", open=True, summary="each measurement's error")
 )
 FAMILY.register(InverseGammaNoise)
+FAMILY.register(RangeNoise)
 
-__all__ = ["FAMILY", "InverseGammaNoise", "Noise"]
+__all__ = ["FAMILY", "InverseGammaNoise", "Noise", "RangeNoise"]

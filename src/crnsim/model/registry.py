@@ -226,7 +226,10 @@ _FAMILIES: dict[str, Family] = {}
 
 #: The order a scenario lists the families in (the flow of a report: from the targets to
 #: the fusion center).
-ORDER = ("targets", "sensing", "noise", "filter", "association", "fusion", "capacity", "channel")
+ORDER = (
+    "targets", "layout", "sensing", "noise", "filter", "association", "fusion", "capacity",
+    "channel",
+)  # fmt: skip
 
 
 def add_family(fam: Family) -> Family:

@@ -24,7 +24,17 @@ from typing import Any, Literal
 from pydantic.fields import FieldInfo
 
 from crnsim.errors import ConfigError
-from crnsim.model import association, capacity, channel, filter, fusion, noise, sensing, targets
+from crnsim.model import (
+    association,
+    capacity,
+    channel,
+    filter,
+    fusion,
+    layout,
+    noise,
+    sensing,
+    targets,
+)
 from crnsim.model.base import Component, kind_of
 from crnsim.model.registry import family
 
@@ -34,6 +44,7 @@ class Components:
     """One component of each family (docs/components.md)."""
 
     targets: targets.Targets
+    layout: layout.Layout
     sensing: sensing.Sensing
     noise: noise.Noise
     filter: filter.Filter
@@ -191,17 +202,63 @@ def is_flat(name: str, comp: Component) -> bool:
     return set(cls.model_fields) <= mapped
 
 
+def check_together(comps: Components, n_nodes: int) -> None:
+    """What one component needs of the others, each a one-line :class:`ConfigError`: node
+    positions for a kind that needs them, as many fixed positions as nodes, a reference
+    range for range noise."""
+    lay = comps.layout
+    if isinstance(lay, layout.FixedLayout) and len(lay.at) != n_nodes:
+        raise ConfigError(
+            f"field 'layout.at': {len(lay.at)} positions for n_nodes = {n_nodes} "
+            "(give one [x, y] per node)"
+        )
+    for name, comp in comps.items():
+        if comp.needs_positions and not lay.has_positions:
+            raise ConfigError(
+                f"field '{name}.kind': {kind_of(type(comp))!r} needs node positions: set "
+                "layout.kind to 'uniform' or 'fixed'"
+            )
+    if (
+        isinstance(comps.noise, noise.RangeNoise)
+        and comps.noise.reference is None
+        and not isinstance(comps.sensing, sensing.DiskSensing)
+    ):
+        raise ConfigError(
+            "field 'noise.reference': range noise needs a reference range r: set it, or "
+            "use disk sensing (r is then the disk's radius)"
+        )
+
+
+def reference_range(comps: Components) -> float:
+    """r of ``range`` noise: its own ``reference``, or the disk sensing's radius."""
+    nz = comps.noise
+    if not isinstance(nz, noise.RangeNoise):
+        raise TypeError("reference_range: the noise kind is not 'range'")
+    if nz.reference is not None:
+        return nz.reference
+    if not isinstance(comps.sensing, sensing.DiskSensing):
+        raise ConfigError("field 'noise.reference': not set, and the sensing kind is not disk")
+    return comps.sensing.radius(region_of(comps))
+
+
+def region_of(comps: Components) -> float:
+    """L, the side of the targets' square region (m)."""
+    return float(getattr(comps.targets, "region_size", 1000.0))
+
+
 def flat_items(name: str, comp: Component) -> dict[str, Any]:
     """A component's keys in a scenario's flat form: flat names if :func:`is_flat`, else
-    ``name.kind`` and every option dotted."""
+    ``name.kind`` and every option dotted (but those that are None)."""
     if is_flat(name, comp):
         back = {opt: key for key, (fam_name, opt) in LEGACY.items() if fam_name == name}
         out = {back[o]: v for o, v in comp.options().items()}
         if "kind" in back:
             out[back["kind"]] = type(comp).kind
         return out
+    # An option left at None (its default: "derived from the rest") is not spelled: TOML
+    # has no None.
     return {f"{name}.kind": kind_of(type(comp))} | {
-        f"{name}.{o}": v for o, v in comp.options().items()
+        f"{name}.{o}": v for o, v in comp.options().items() if v is not None
     }
 
 
