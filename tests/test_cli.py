@@ -151,6 +151,20 @@ def test_sweep_writes_runs_and_plots(tmp_path):
     assert {"capacity", "policy", "metric", "mean", "ci_low", "ci_high", "n"} <= set(summary)
     assert (summary["ci_low"] <= summary["mean"]).all() and (summary["n"] == 2).all()
 
+    # --no-figures: every file but the figures, the same tables.
+    bare = tmp_path / "bare"
+    res = run("sweep", str(s), "--out", str(bare), "--workers", "1", "--no-figures")
+    assert res.exit_code == 0, res.output
+
+    def files(folder):
+        return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
+
+    drawn = {f for f in files(out) if f.endswith((".png", ".pdf"))}
+    assert len(drawn) == 2 * 10  # ecdf, age and each of the eight metrics
+    assert files(bare) == files(out) - drawn
+    for name in ("runs.parquet", "summary.parquet", "ecdf.parquet", "age.parquet"):
+        pd.testing.assert_frame_equal(pd.read_parquet(bare / name), pd.read_parquet(out / name))
+
 
 def test_reproduce_bad_runs_exit_2(tmp_path):
     res = run("reproduce", "--runs", "0", "--out", str(tmp_path / "r"))

@@ -327,6 +327,14 @@ def sweep(
     yes: Annotated[
         bool, typer.Option("--yes", metavar="", help="Run a grid of more than 100,000 simulations.")
     ] = False,
+    figures: Annotated[
+        bool,
+        typer.Option(
+            "--figures/--no-figures",
+            metavar="",
+            help="Draw the figures (PNG and PDF); --no-figures writes the tables only.",
+        ),
+    ] = True,
 ) -> None:
     """Run a user-declared grid; write runs.parquet and ECDF and age plots."""
     from crnsim.experiments import load_sweep
@@ -345,6 +353,7 @@ def sweep(
             block_seconds=block_seconds,
             force=force,
             yes=yes,
+            figures=figures,
         )
     except ConfigError as exc:
         fail(str(exc))

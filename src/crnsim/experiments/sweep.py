@@ -39,6 +39,7 @@ def run_sweep(
     progress: bool = True,
     force: bool = False,
     yes: bool = False,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Run ``grid``; write its tables and figures into ``out``.
 
@@ -48,7 +49,8 @@ def run_sweep(
     metric against each grid variable with 95% intervals), ``ecdf.{png,pdf,parquet}`` and
     ``age.*``. The result's ``rows`` are the terminal table's, with each metric's interval
     (:func:`crnsim.experiments.sweep_figures.summary_rows`). ``provenance.json`` records
-    the code that ran (:func:`crnsim.provenance.code_provenance`).
+    the code that ran (:func:`crnsim.provenance.code_provenance`). With ``figures=False``
+    (``--no-figures``) no figure is drawn: every other file is written as usual.
 
     ``workers``, ``resume``, ``backend``, ``scheduler``, ``block_seconds``, ``force`` and
     ``yes`` are those of :func:`crnsim.experiments.run_grid`. ``out`` is locked while the
@@ -82,22 +84,25 @@ def run_sweep(
         summary = summary_table(table, fields)
         write_parquet(summary, stage / "summary.parquet")
         summary.to_csv(stage / "summary.csv", index=False)
-        # One panel per value of the first grid variable; lines by the rest and the policy.
-        facet, rest = (fields[0], fields[1:]) if fields else (None, [])
-        key = table.drop_duplicates("combo").set_index("combo")
-        line = pd.Series([combo_label(r, rest) for _, r in key.iterrows()], index=key.index)
-        for df in (ecdf, ages):
-            df["line"] = df["combo"].map(line)
-            if facet is not None:
-                df[facet] = df["combo"].map(key[facet])
-        title = f"{grid.runs} runs per line"
-        with step("drawing the plots", enabled=progress), style("ieee"):
-            ecdf_fig = facet_figure(ecdf, facet, "line", kind="ecdf", title=title, log_x=True)
-            save_figure(ecdf_fig, stage, "ecdf")
-            save_figure(facet_figure(ages, facet, "line", kind="age", title=title), stage, "age")
-            for metric in METRIC_ORDER:
-                fig = metric_figure(summary, metric, fields, runs=grid.runs)
-                save_figure(fig, stage, metric)
+        if figures:
+            # One panel per value of the first grid variable; lines by the rest and the policy.
+            facet, rest = (fields[0], fields[1:]) if fields else (None, [])
+            key = table.drop_duplicates("combo").set_index("combo")
+            line = pd.Series([combo_label(r, rest) for _, r in key.iterrows()], index=key.index)
+            for df in (ecdf, ages):
+                df["line"] = df["combo"].map(line)
+                if facet is not None:
+                    df[facet] = df["combo"].map(key[facet])
+            title = f"{grid.runs} runs per line"
+            with step("drawing the plots", enabled=progress), style("ieee"):
+                ecdf_fig = facet_figure(ecdf, facet, "line", kind="ecdf", title=title, log_x=True)
+                save_figure(ecdf_fig, stage, "ecdf")
+                save_figure(
+                    facet_figure(ages, facet, "line", kind="age", title=title), stage, "age"
+                )
+                for metric in METRIC_ORDER:
+                    fig = metric_figure(summary, metric, fields, runs=grid.runs)
+                    save_figure(fig, stage, metric)
     means = {
         label: {k: float(g[k].mean()) for k in METRICS}
         for label, g in table.groupby("combo", sort=False)
