@@ -186,11 +186,12 @@ def test_a_changed_file_is_kept_even_if_it_changes_after_the_check(tmp_path):
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """One finished sweep for the tests below (each gets a copy: a sweep draws ten figures)."""
+    """One finished sweep for the tests below (each gets a copy); its figures play no part
+    in them."""
     where = tmp_path_factory.mktemp("swept")
     sweep = where / "s.toml"
     sweep.write_text(SWEEP)
-    ran(cli("sweep", sweep, "--out", where / "o", "--workers", "1"))
+    ran(cli("sweep", sweep, "--out", where / "o", "--workers", "1", "--no-figures"))
     return where
 
 

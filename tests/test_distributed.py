@@ -110,11 +110,11 @@ def test_cli_sweep_on_a_scheduler_writes_the_local_table(scheduler, tmp_path):
         'runs = 3\nseed = 5\npolicies = ["aoi", "ucb"]\n[scenario]\nn_cpi = 200\n'
         "[grid]\ncapacity = [2, 5]\n"
     )
-    res = runner.invoke(
-        app, ["sweep", str(sweep), "--out", str(tmp_path / "d"), "--scheduler", scheduler]
-    )
+    on_dask = ["sweep", str(sweep), "--out", str(tmp_path / "d"), "--scheduler", scheduler]
+    res = runner.invoke(app, [*on_dask, "--no-figures"])
     assert res.exit_code == 0, res.output
-    res = runner.invoke(app, ["sweep", str(sweep), "--out", str(tmp_path / "l"), "--workers", "1"])
+    local = ["sweep", str(sweep), "--out", str(tmp_path / "l"), "--workers", "1", "--no-figures"]
+    res = runner.invoke(app, local)
     assert res.exit_code == 0, res.output
     pd.testing.assert_frame_equal(
         pd.read_parquet(tmp_path / "d" / "runs.parquet"),

@@ -31,7 +31,8 @@ def test_every_policy_runs_in_one_sweep_file(tmp_path):
         "[scenario]\nn_cpi = 200\n[grid]\ncapacity = [2]\n"
     )
     out = tmp_path / "out"
-    res = CliRunner().invoke(app, ["sweep", str(sweep), "--out", str(out), "--workers", "1"])
+    args = ["sweep", str(sweep), "--out", str(out), "--workers", "1", "--no-figures"]
+    res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     import pandas as pd
 

@@ -176,7 +176,8 @@ def test_killed_sweep_resumes_to_the_same_table(tmp_path):
         "[grid]\ncapacity = [2, 5]\n"
     )
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "crnsim", "sweep", str(sweep), "--out", str(out), "--workers", "1"]
+    cmd = [sys.executable, "-m", "crnsim", "sweep", str(sweep), "--out", str(out), "--workers", "1",
+           "--no-figures"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     store = out / ".store"
     deadline = time.time() + 120

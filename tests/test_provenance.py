@@ -68,7 +68,7 @@ def test_a_sweep_records_the_code(tmp_path):
     s = tmp_path / "s.toml"
     s.write_text('runs = 1\npolicies = ["random"]\n[scenario]\nn_cpi = 40\n[grid]\ncapacity = [2]')
     out = tmp_path / "out"
-    res = runner.invoke(app, ["sweep", str(s), "--out", str(out), "--workers", "1"])
+    res = runner.invoke(app, ["sweep", str(s), "--out", str(out), "--workers", "1", "--no-figures"])
     assert res.exit_code == 0, res.output
     want = json.loads(json.dumps(provenance.code_provenance()))
     about = json.loads((out / "provenance.json").read_text())

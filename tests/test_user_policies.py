@@ -165,9 +165,8 @@ def test_a_sweep_file_with_a_user_policy_and_ucb_c_2(mymod, tmp_path: Path) -> N
     )
     g = load_sweep(sweep)
     assert g.policies == ["mymod:FirstAvailable:skip=1", "ucb:c=2", "AoI"]
-    res = crnsim_cli(
-        "sweep", str(sweep), "--out", str(tmp_path / "o"), "--workers", "2", cwd=tmp_path
-    )
+    args = ["sweep", str(sweep), "--out", str(tmp_path / "o"), "--workers", "2", "--no-figures"]
+    res = crnsim_cli(*args, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     runs = pd.read_parquet(tmp_path / "o" / "runs.parquet")
     assert list(dict.fromkeys(runs.policy)) == ["mymod:FirstAvailable:skip=1", "ucb:c=2", "AoI"]
