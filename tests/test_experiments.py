@@ -47,6 +47,32 @@ def test_one_network_per_run_when_only_fc_fields_vary():
     assert len(tasks) == 2 and len(tasks[0].members) == 4
 
 
+def test_a_grid_builds_each_points_scenario_and_network_once(monkeypatch):
+    from crnsim.experiments import grid as grid_module
+    from crnsim.experiments.runner import check_grid_memory
+
+    grid = small_grid()
+    built, keyed = [], []
+    replace, network_key = crnsim.Scenario.replace, grid_module.network_key
+    monkeypatch.setattr(
+        crnsim.Scenario, "replace", lambda self, **kw: built.append(kw) or replace(self, **kw)
+    )
+    monkeypatch.setattr(
+        grid_module, "network_key", lambda sc: keyed.append(sc.capacity) or network_key(sc)
+    )
+    for _ in range(2):  # as a run does: validate, make the tasks, check the memory, twice
+        grid.validate()
+        assert len(make_tasks(grid)) == 3  # one network, three runs
+        check_grid_memory(grid, 1)
+    assert built == [{"capacity": 2}, {"capacity": 5}] and keyed == [2, 5]
+    assert grid.scenario(1) is grid.scenario(1)
+    grid.points[1]["capacity"] = 4  # a point changed in place is built anew
+    assert grid.scenario(1).capacity == 4 and len(built) == 3
+    grid.points[1]["capacity"] = 4.0  # equal, but another value (of the wrong type)
+    with pytest.raises(ConfigError, match="capacity"):
+        grid.scenario(1)
+
+
 def test_workers_and_executors_do_not_change_results(tmp_path):
     serial = run_grid(small_grid(), workers=1, progress=False)
     procs = run_grid(small_grid(), workers=2, progress=False)

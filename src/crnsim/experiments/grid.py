@@ -15,7 +15,7 @@ import hashlib
 import itertools
 import json
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, overload
 
@@ -65,6 +65,8 @@ MAX_SIMULATIONS = 100_000
 MAX_POINTS = 100_000
 #: Most runs per (point, policy).
 MAX_RUNS = 10_000_000
+#: Most Scenarios a Grid keeps built (about 6 kB each).
+SCENARIO_CACHE = 20_000
 
 
 def run_seed(root: int, run: int) -> int:
@@ -74,6 +76,16 @@ def run_seed(root: int, run: int) -> int:
     """
     child = np.random.SeedSequence(root, spawn_key=(run,))
     return int(child.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+@dataclass
+class _Built:
+    """One point of a Grid, built: its repr when built, its Scenario, what was read of it."""
+
+    shown: str
+    scenario: Scenario
+    dump: str | None = None
+    network: tuple[Any, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -108,6 +120,10 @@ class Grid:
     runs: int
     seed: int = 0
     pairs: list[tuple[int, PolicyLike]] | None = None
+    #: Point index → the point's Scenario and what is read of it, each made once, not once
+    #: per look-up (a grid looks each point up several times before it runs, and building a
+    #: Scenario or its dict costs about a millisecond). At most SCENARIO_CACHE of them.
+    _built: dict[int, _Built] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         """TypeError naming an argument of the wrong kind (values are checked by validate)."""
@@ -152,7 +168,31 @@ class Grid:
 
     def scenario(self, i: int) -> Scenario:
         """The validated Scenario of point ``i``."""
-        return self.base.replace(**self.points[i])
+        return self._point(i).scenario
+
+    def network(self, i: int) -> tuple[Any, ...]:
+        """The network of point ``i`` (:func:`crnsim.simulation.network_key`)."""
+        built = self._point(i)
+        if built.network is None:
+            built.network = network_key(built.scenario)
+        return built.network
+
+    def _dump(self, i: int) -> str:
+        """Point ``i``'s Scenario as sorted JSON: two points are one scenario if equal."""
+        built = self._point(i)
+        if built.dump is None:
+            built.dump = json.dumps(built.scenario.model_dump(), sort_keys=True)
+        return built.dump
+
+    def _point(self, i: int) -> _Built:
+        point = self.points[i]
+        shown, kept = repr(point), self._built.get(i)
+        if kept is not None and kept.shown == shown:  # a point changed in place is built anew
+            return kept
+        built = _Built(shown, self.base.replace(**point))
+        if len(self._built) < SCENARIO_CACHE or i in self._built:
+            self._built[i] = built
+        return built
 
     @property
     def n_simulations(self) -> int:
@@ -182,7 +222,7 @@ class Grid:
             )
         seen_points: dict[str, int] = {}
         for i in range(len(self.points)):
-            key = json.dumps(self.scenario(i).model_dump(), sort_keys=True)
+            key = self._dump(i)
             if key in seen_points:
                 raise ConfigError(
                     f"field 'grid': points {seen_points[key]} and {i} are the same scenario "
@@ -357,7 +397,7 @@ def make_tasks(grid: Grid) -> Tasks:
     ``FC_FIELDS``; :func:`crnsim.simulation.network_key`), one task per (network, run)."""
     groups: dict[tuple[Any, ...], list[tuple[int, dict[str, Any], str, PolicyLike]]] = {}
     for i, policy in grid.combos():
-        key = network_key(grid.scenario(i))
+        key = grid.network(i)
         groups.setdefault(key, []).append((i, grid.points[i], label(policy), policy))
     members = [tuple(m) for m in groups.values()]
     return Tasks(members, runs=grid.runs, seed=grid.seed, base=grid.base.model_dump())
