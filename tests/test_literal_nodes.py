@@ -11,6 +11,8 @@ FC receives under both ``report_variance`` options, and the flags of Algorithm 1
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -87,12 +89,21 @@ def reference(sc: Scenario, seed: int, truth):
     )
 
 
+@functools.cache
+def literal_run(name: str, seed: int):
+    """The scenario and the reference's run of it, shared by the two tests below (the
+    reference, Python CPI by CPI, is most of their time): from the truth of an unblocked
+    run, so the node stage's blocks are checked against it too."""
+    sc = Scenario(**{"n_cpi": 200, **SCENARIOS[name]})
+    truth, _ = simulate_network(sc, streams(seed))
+    return sc, reference(sc, seed, truth)
+
+
 @pytest.mark.parametrize("name", list(SCENARIOS))
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_node_stage_equals_a_literal_reference(name, seed):
-    sc = Scenario(**{"n_cpi": 200, **SCENARIOS[name]})
-    truth, hist = simulate_network(sc, streams(seed), block_cpis=23)
-    ref = reference(sc, seed, truth)
+    sc, ref = literal_run(name, seed)
+    _, hist = simulate_network(sc, streams(seed), block_cpis=23)
     pos_scale = sc.region_size + sc.speed_max * sc.dt * sc.n_cpi  # where positions can reach
 
     # Track lives, in the engine's numbering (the order of initiation).
@@ -140,11 +151,9 @@ def test_the_node_stage_equals_a_literal_reference(name, seed):
 def test_traced_runs_equal_the_literal_reference(name, seed):
     """A run with trace=True: its measurements (bit for bit: the same noise in the same
     order), node tracks, the reports the FC receives and the flags."""
-    sc = Scenario(**{"n_cpi": 150, **SCENARIOS[name]})
+    sc, ref = literal_run(name, seed)
     policy = Recorder()
     res = simulate(sc, policy, seed, trace=True)
-    truth, _ = simulate_network(sc, streams(seed))
-    ref = reference(sc, seed, truth)
     tr = res.trace
     assert tr is not None
 
