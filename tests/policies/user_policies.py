@@ -82,25 +82,23 @@ class CompiledCycle(KernelPolicy):
         return Kernels(cycle_select, cycle_observe, state, setting.scenario.n_selected)
 
 
-@numba.njit
-def repeat_select(state, fc, prm, sn, p, t, available, out):
-    out[:] = 0  # the same node C times: the engine must refuse it
-    return out.shape[0]
+#: The ways BrokenKernels breaks the protocol, by the code its state holds.
+BROKEN = ("repeat", "beyond", "many", "few")
 
 
 @numba.njit
-def beyond_select(state, fc, prm, sn, p, t, available, out):
-    out[0] = available.shape[0] + state[0]  # node M: out of range
-    return out.shape[0]
-
-
-@numba.njit
-def many_select(state, fc, prm, sn, p, t, available, out):
-    return out.shape[0] + 1  # more than its width
-
-
-@numba.njit
-def few_select(state, fc, prm, sn, p, t, available, out):
+def broken_select(state, fc, prm, sn, p, t, available, out):
+    """One kernel for every kind of BROKEN (the engine's loop is compiled once per process
+    and kernel: one kernel, one compilation), the kind's code in state[0]."""
+    kind = state[0]
+    if kind == 0:
+        out[:] = 0  # the same node C times: the engine must refuse it
+        return out.shape[0]
+    if kind == 1:
+        out[0] = available.shape[0]  # node M: out of range
+        return out.shape[0]
+    if kind == 2:
+        return out.shape[0] + 1  # more than its width
     out[0] = 0
     return 1  # fewer than C: only pushes may vary in number
 
@@ -115,10 +113,8 @@ class BrokenKernels(KernelPolicy):
         if self.kind == "untyped":  # a state without the field the kernel reads
             return Kernels(cycle_select, cycle_observe, np.zeros(1, dtype=np.intp),
                            setting.scenario.n_selected)  # fmt: skip
-        select = {"repeat": repeat_select, "beyond": beyond_select, "many": many_select,
-                  "few": few_select}  # fmt: skip
-        return Kernels(select[self.kind], no_observe, np.zeros(1, dtype=np.intp),
-                       setting.scenario.n_selected)  # fmt: skip
+        state = np.array([BROKEN.index(self.kind)], dtype=np.intp)
+        return Kernels(broken_select, no_observe, state, setting.scenario.n_selected)
 
 
 class TwoFaced(BasePolicy):
