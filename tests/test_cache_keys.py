@@ -20,7 +20,7 @@ from crnsim.engine import cache_keys as ck
 
 #: Compiled files that never reach the filter, and some that do, through others.
 NOT_FILTER = {"assignment.py", "gospa.py", "fusion/base.py"}
-FILTER_CALLERS = {"nodes.py", "fusion_center.py", "engine/periods.py", "policies/aoi.py"}
+FILTER_CALLERS = {"node_kernel.py", "fusion_center.py", "engine/periods.py", "policies/aoi.py"}
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import crnsim
 
 PACKAGE = Path(crnsim.__file__).parent
 #: Modules above the library: they may import anything.
-TOP = {"cli.py", "cli_common.py", "__main__.py"}
+TOP = {"cli.py", "cli_common.py", "cli_tools.py", "__main__.py"}
 
 
 def imported_modules(path: Path) -> set[str]:

@@ -22,7 +22,7 @@ from crnsim.cli_guard import fix_columns
 from crnsim.errors import ConfigError
 from crnsim.model.presets import changes as preset_changes
 from crnsim.model.presets import names as preset_names
-from crnsim.policies.registry import from_spec, lookup, parse_spec
+from crnsim.policies.registry import available, from_spec, lookup, parse_spec
 from crnsim.scenario import Scenario
 
 fix_columns()  # before the consoles read it: COLUMNS=0 or garbage is 80
@@ -99,6 +99,7 @@ def build_scenario(config: Path | None, *, preset: str | None = None, **override
 
 #: The presets, for the --preset help.
 PRESETS_HELP = ", ".join(preset_names())
+POLICIES_HELP = ", ".join(available())
 
 
 def print_summary(
