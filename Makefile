@@ -40,10 +40,12 @@ coverage: $(STAMP)
 		-m "not slow" $(COVERAGE_TESTS)
 	$(BIN)/python -m coverage report
 
+# The quick tests on CHECK_WORKERS processes (pytest-xdist): about 70 s on 2 idle cores.
+CHECK_WORKERS ?= 2
 check: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" -n $(CHECK_WORKERS)
 
 docs: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[docs]'
