@@ -78,12 +78,11 @@ def _short(value: Any) -> str:
 def expected_sizes(sc: Scenario) -> dict[str, float]:
     """Expected counts that set a run's cost: live target-CPIs, target ids, update periods,
     and measurement rows (live target-CPIs × nodes × p_o)."""
-    live = max(sc.mean_targets, sc.birth_rate)  # a target lives in its birth CPI at least
-    initial = sc.mean_targets if sc.initial_scene == "steady" else 0.0
+    live, ids = sc.components.targets.expected_sizes(sc.n_cpi, sc.dt)
     target_cpis = live * sc.n_cpi
     return {
         "target_cpis": target_cpis,
-        "target_ids": initial + sc.birth_rate * sc.n_cpi,
+        "target_ids": ids,
         "update_periods": sc.update_prob * sc.n_cpi,
         "measurements": target_cpis * sc.n_nodes * sc.components.sensing.share,
     }

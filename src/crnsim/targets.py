@@ -22,7 +22,9 @@ import pandas as pd
 
 from crnsim.engine.jit import njit
 from crnsim.errors import UserCodeError, qualified_name, raise_user_error
+from crnsim.journal_targets import simulate_journal
 from crnsim.model import family
+from crnsim.model.targets import JournalTargets
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -138,6 +140,14 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     """Generate the ground truth of a whole run from the scene stream ``rng``."""
     sc = scenario
     n_cpi, m = sc.n_cpi, sc.n_nodes
+    if isinstance(sc.components.targets, JournalTargets):  # its own sequential process
+        js = simulate_journal(sc.components.targets, n_cpi, sc.dt, _own_stream(rng, "targets"))
+        visible = _drawn(sc.components.sensing, "visible", rng, js.start, m)
+        variance = _drawn(sc.components.noise, "variance", rng, js.start, m)
+        return TargetHistory(
+            n_cpi, js.born, js.first, js.last, visible, variance, js.rows_start, js.position,
+            js.velocity,
+        )  # fmt: skip
     n_initial = int(rng.poisson(sc.mean_targets)) if sc.initial_scene == "steady" else 0
     births = rng.poisson(sc.birth_rate, n_cpi)
     born = np.concatenate(
@@ -198,7 +208,7 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
 
 #: The spawn key that makes a component's own stream out of the scene stream's seed (far from
 #: any child a run spawns).
-_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1}
+_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1, "targets": (1 << 40) + 2}
 
 
 def _own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:
