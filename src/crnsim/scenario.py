@@ -127,7 +127,7 @@ class Scenario(BaseModel):
             super().__init__(**run, components=build_components(parts) if parts else _DEFAULT)
         except ValidationError as exc:
             raise ConfigError(_one_line(exc)) from None
-        check_together(self.components, self.n_nodes)
+        check_together(self.components, self.n_nodes, self.dt)
 
     # --- the flat names of crnsim 0.1 (options of the paper's components) -------------------
     def _option(self, name: str) -> Any:

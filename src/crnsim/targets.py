@@ -23,9 +23,11 @@ import pandas as pd
 from crnsim.coverage import Coverage, dynamic_coverage, static_coverage
 from crnsim.engine.jit import njit
 from crnsim.errors import UserCodeError, qualified_name, raise_user_error
+from crnsim.journal_targets import simulate_journal
 from crnsim.model import family
 from crnsim.model.layout import check_positions
 from crnsim.model.sections import region_of
+from crnsim.model.targets import JournalTargets
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -148,6 +150,15 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     """Generate the ground truth of a whole run from the scene stream ``rng``."""
     sc = scenario
     n_cpi, m = sc.n_cpi, sc.n_nodes
+    if isinstance(sc.components.targets, JournalTargets):  # its own sequential process
+        js = simulate_journal(sc.components.targets, n_cpi, sc.dt, _own_stream(rng, "targets"))
+        visible = _drawn(sc.components.sensing, "visible", rng, js.start, m)
+        variance = _drawn(sc.components.noise, "variance", rng, js.start, m)
+        n_rows = np.maximum(js.last - js.first + 1, 0)
+        return _history(
+            sc, rng, js.born, js.first, js.last, visible, variance, js.rows_start, n_rows,
+            js.position, js.velocity,
+        )  # fmt: skip
     n_initial = int(rng.poisson(sc.mean_targets)) if sc.initial_scene == "steady" else 0
     births = rng.poisson(sc.birth_rate, n_cpi)
     born = np.concatenate(
@@ -194,13 +205,34 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
             n_rows = np.maximum(last - first + 1, 0)
             rows_start = (np.cumsum(n_rows) - n_rows).astype(np.intp)
 
+    return _history(
+        sc, rng, born, first, last, visible, variance, rows_start, n_rows, position, velocity
+    )
+
+
+def _history(
+    sc: Scenario,
+    rng: np.random.Generator,
+    born: IntArray,
+    first: IntArray,
+    last: IntArray,
+    visible: BoolArray,
+    variance: FloatArray,
+    rows_start: IntArray,
+    n_rows: IntArray,
+    position: FloatArray,
+    velocity: FloatArray,
+) -> TargetHistory:
+    """The history of targets made by a targets kind, with the nodes' positions (the layout's
+    own stream) and what they cover (crnsim.coverage): the same for every kind."""
+    comps, n_cpi, m = sc.components, sc.n_cpi, sc.n_nodes
     nodes = _positions(comps.layout, rng, m, region_of(comps))
     if comps.sensing.dynamic:
         coverage, visible = dynamic_coverage(
             comps.sensing, nodes, m, region_of(comps), first, n_rows, position, n_cpi
         )
     else:
-        unseen = _live_count(first, last, n_cpi, ~visible.any(axis=1))
+        unseen = _live_count(first, last, n_cpi, np.asarray(~visible.any(axis=1)))
         coverage = static_coverage(visible, first, last, unseen)
     return TargetHistory(
         n_cpi=n_cpi,
@@ -239,7 +271,12 @@ def _positions(
 
 #: The spawn key that makes a component's own stream out of the scene stream's seed (far from
 #: any child a run spawns).
-_OWN_STREAM = {"sensing": 1 << 40, "noise": (1 << 40) + 1, "layout": (1 << 40) + 2}
+_OWN_STREAM = {
+    "sensing": 1 << 40,
+    "noise": (1 << 40) + 1,
+    "layout": (1 << 40) + 2,
+    "targets": (1 << 40) + 3,
+}
 
 
 def _own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:

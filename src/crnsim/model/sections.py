@@ -202,10 +202,14 @@ def is_flat(name: str, comp: Component) -> bool:
     return set(cls.model_fields) <= mapped
 
 
-def check_together(comps: Components, n_nodes: int) -> None:
-    """What one component needs of the others, each a one-line :class:`ConfigError`: node
-    positions for a kind that needs them, as many fixed positions as nodes, a reference
-    range for range noise."""
+def check_together(comps: Components, n_nodes: int, dt: float) -> None:
+    """What one component needs of the others and of the run, each a one-line
+    :class:`ConfigError`: node positions for a kind that needs them, as many fixed positions
+    as nodes, a reference range for range noise, probabilities per CPI of ``dt`` seconds
+    that are at most 1 (the journal's targets)."""
+    check_step = getattr(comps.targets, "check_step", None)
+    if check_step is not None:
+        check_step(dt)
     lay = comps.layout
     if isinstance(lay, layout.FixedLayout) and len(lay.at) != n_nodes:
         raise ConfigError(
