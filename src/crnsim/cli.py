@@ -169,7 +169,7 @@ def run(
 
     from crnsim.io import results_folder
     from crnsim.limits import check_memory, check_seed
-    from crnsim.simulation import simulate
+    from crnsim.simulation import check_fits, simulate
 
     stack, folder = ExitStack(), None
     try:
@@ -178,6 +178,7 @@ def run(
         pol = policy_from_options(
             policy, method=method, age=age, reward=reward, exploration=exploration
         )
+        check_fits(sc, pol)
         if engine is not None:
             from crnsim.simulation import ENGINE_DEPRECATED, check_engine
 

@@ -42,11 +42,13 @@ def animate(
     """Animate one run: targets, FC tracks' ages and errors, the nodes available and polled."""
     from crnsim.animation import animate as write_animation
     from crnsim.animation import check_frames
+    from crnsim.simulation import check_fits
 
     try:
         check_frames(frames)
         sc = build_scenario(config, preset=preset, capacity=capacity, n_nodes=nodes, n_cpi=n_cpi)
         pol = policy_from_options(policy, method=method)
+        check_fits(sc, pol)
         path = write_animation(
             file, sc, pol, seed=seed, fps=fps, max_frames=frames, force=force, progress=True
         )

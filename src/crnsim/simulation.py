@@ -23,7 +23,7 @@ from crnsim.limits import check_memory, check_seed
 from crnsim.metrics import RawRecord, build_tables, error_ecdf, raw_record, summarize
 from crnsim.node_history import NodeHistory, simulate_nodes
 from crnsim.nodes import NodeBlock, NodeStage, NodeTracks
-from crnsim.policies import Full, Policy, resolve
+from crnsim.policies import Full, Policy, label, resolve
 from crnsim.policies.base import ENGINE
 from crnsim.presets import SUITE
 from crnsim.scenario import Scenario
@@ -198,6 +198,25 @@ def check_engine(engine: str | None) -> None:
     warnings.warn(ENGINE_DEPRECATED, DeprecationWarning, stacklevel=3)
 
 
+def check_fits(scenario: Scenario, policy: Any, name: str | None = None) -> None:
+    """Raise ConfigError if the policy object needs what the scenario lacks: node positions
+    (``needs_positions``, e.g. ``aoi:weight=range``) on a network without a layout."""
+    if getattr(policy, "needs_positions", False) and not scenario.components.layout.has_positions:
+        raise ConfigError(
+            f"policy {name or label(policy)!r} needs node positions: set layout.kind to "
+            "'uniform' or 'fixed'"
+        )
+
+
+def check_fits_at(points: Mapping[int, Scenario], policy: Any, name: str) -> None:
+    """:func:`check_fits` at each grid point, the error naming the point."""
+    for i, sc in points.items():
+        try:
+            check_fits(sc, policy, name)
+        except ConfigError as exc:
+            raise ConfigError(f"grid point {i}: {exc}") from None
+
+
 def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
     """The policy object for ``policy``, and the scenario it runs with (C = M for ``full``).
 
@@ -205,6 +224,7 @@ def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
     (``"ucb:c=2"``, ``"mymod:MyPolicy"``), a policy object, a class or a factory.
     """
     pol: Any = resolve(policy)
+    check_fits(scenario, pol, label(policy))
     if isinstance(pol, Full):
         scenario = scenario.replace(capacity=scenario.n_nodes)
     return scenario, pol
@@ -280,7 +300,16 @@ def simulate_group(
         # its SeedSequence, which members must not share.
         policy_rng = np.random.default_rng(copy.deepcopy(seeds["policy"]))
         runs.append(
-            FCRun(sc, pol, policy_rng, stage.tracks, truth.n_targets, n_periods, truth=truth)
+            FCRun(
+                sc,
+                pol,
+                policy_rng,
+                stage.tracks,
+                truth.n_targets,
+                n_periods,
+                truth=truth,
+                nodes=truth.nodes,
+            )
         )
     blocks: list[NodeBlock] = []
     for block in stage:
@@ -383,8 +412,9 @@ def run_fusion_center(
         interesting=history.interesting,
     )
     run = FCRun(
-        sc, policy, rng, tracks, truth.n_targets, int(history.update_cpis.size), truth=truth
-    )
+        sc, policy, rng, tracks, truth.n_targets, int(history.update_cpis.size), truth=truth,
+        nodes=truth.nodes,
+    )  # fmt: skip
     run.advance(block)
     raw = raw_record(history.update_cpis, run.finish())
     return _result(sc, truth, history.update_cpis, policy, raw, seed, history if trace else None)

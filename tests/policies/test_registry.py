@@ -69,6 +69,7 @@ def test_every_spec_form(spec: str, cls: type, params: dict[str, object]) -> Non
     got = policy.get_params()
     if cls is AoI:  # the family's options keep their defaults here
         family = {"index": "age", "quality": 1.0, "alpha": None, "beta": None, "gamma": None}
+        family["weight"] = "sigma"
         assert {k: got.pop(k) for k in family} == family
     assert got == params
 

@@ -61,8 +61,9 @@ class Episode:
         self.stage = NodeStage(sc, self.truth, is_update, rng["noise"])
         self.n_periods = int(self.stage.update_cpis.size)
         self.run = FCRun(
-            sc, _Outside(), rng["policy"], self.stage.tracks, self.truth.n_targets, self.n_periods
-        )
+            sc, _Outside(), rng["policy"], self.stage.tracks, self.truth.n_targets,
+            self.n_periods, nodes=self.truth.nodes,
+        )  # fmt: skip
         self.run.name = name
         self.run.keep_reports = True  # reports(): what the last period's nodes sent
         self._views: Generator[View, Any, None] | None = None

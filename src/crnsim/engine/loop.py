@@ -116,6 +116,8 @@ class FCRun:
         Target ids and update periods of the run.
     truth
         The ground truth, for the ``oracle`` only.
+    nodes
+        The nodes' positions (M, 2), known to the FC; None on a network without positions.
     """
 
     def __init__(
@@ -127,14 +129,16 @@ class FCRun:
         n_ids: int,
         n_periods: int,
         truth: Any = None,
+        nodes: Any = None,
     ) -> None:
         sc = scenario
         self.scenario, self.policy, self.rng, self.tracks = sc, policy, rng, tracks
+        self.nodes = None if nodes is None else np.array(nodes, dtype=np.float64)
         self.name = qualified_name(policy)  # module.Class, in messages
         given = truth if getattr(policy, "uses_ground_truth", False) else None
         #: The policy's compiled kernels, or None: it runs through the Python driver.
         try:
-            self.kernels = kernels_of(policy, Setting(sc, tracks.size, given))
+            self.kernels = kernels_of(policy, Setting(sc, tracks.size, given, nodes))
         except BaseException as exc:  # a user's kernels() is the user's code
             raise_user_error(exc, policy, "kernels")
         self.state = None if self.kernels is None else self.kernels.state
@@ -253,6 +257,8 @@ class FCRun:
                     variances=var,
                     scenario=sc,
                     track_variance=s_j,
+                    node_positions=self.nodes,
+                    track_positions=fc.state[fc.ids[:n_act], :2],
                 )
                 answer = yield view
                 sel[:] = selection(answer, sc.n_selected, self.name, view.t)

@@ -39,7 +39,7 @@ from crnsim.model.base import kind_of
 from crnsim.model.sections import resets, slots
 from crnsim.policies import label, resolve
 from crnsim.scenario import Scenario, read_toml
-from crnsim.simulation import network_key
+from crnsim.simulation import check_fits_at, network_key
 
 #: Error thresholds (m) at which per-run ECDFs are stored: 0 to 60 m by 0.25 m.
 THRESHOLDS = np.round(np.arange(0.0, 60.0 + 1e-9, 0.25), 2)
@@ -247,6 +247,10 @@ class Grid:
             by_label[name] = policy
             built = resolve(copy.deepcopy(policy) if is_object(policy) else policy)
             keys[name] = policy_key(policy, built)
+            if getattr(built, "needs_positions", False):  # every point it runs at
+                every = range(len(self.points))
+                at = [i for i, p in pairs if label(p) == name] if self.pairs else every
+                check_fits_at({i: self.scenario(i) for i in at}, built, name)
         refuse_duplicates(self.policies, keys, "")
         by_point: dict[int, list[PolicyLike]] = {}
         for i, policy in self.pairs or ():

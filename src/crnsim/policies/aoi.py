@@ -15,6 +15,7 @@ then selected from ``W`` is the policy's ``method``: one of the interchangeable 
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from enum import IntEnum
 from typing import TYPE_CHECKING, Any
@@ -55,6 +56,8 @@ __all__ = [
     "INDICES",
     "METHODS",
     "METHOD_CODES",
+    "RANGE_MIN",
+    "WEIGHTS",
     "AoI",
     "Index",
     "Method",
@@ -83,6 +86,33 @@ class Index(IntEnum):
 #: Names of the indices accepted by :class:`AoI` (``index``).
 INDICES = ("age", "age-squared", "max-weight", "whittle")
 INDEX_CODES = dict(zip(INDICES, (int(i) for i in Index), strict=True))
+
+#: What divides the index in F_kj (``weight``): σ_kj^b, the variance node k last reported
+#: (the paper), or r̂_kj^b, the distance from the FC's estimate of track j to node k (the
+#: authors' journal code; needs node positions).
+WEIGHTS = ("sigma", "range")
+#: r̂_kj is at least this (m), so that a node under its track keeps a finite weight.
+RANGE_MIN = 1.0
+
+
+@njit
+def ranges_into(
+    visibility: npt.NDArray[np.int8],
+    nodes: FloatArray,
+    tracks: FloatArray,
+    out: FloatArray,
+) -> None:
+    """r̂_kj = max(‖track j − node k‖, RANGE_MIN) into ``out`` (M, J) where k is believed to
+    see j (VISIBLE); NaN elsewhere, as the variances are. ``tracks`` (J, 2) are the FC's
+    estimates of the active tracks' positions, ``nodes`` (M, 2) the nodes'."""
+    for k in range(out.shape[0]):
+        for jj in range(out.shape[1]):
+            if visibility[k, jj] == VISIBLE:
+                dx = tracks[jj, 0] - nodes[k, 0]
+                dy = tracks[jj, 1] - nodes[k, 1]
+                out[k, jj] = max(math.sqrt(dx * dx + dy * dy), RANGE_MIN)
+            else:
+                out[k, jj] = np.nan
 
 
 @njit
@@ -161,6 +191,7 @@ def aoi_weights(
     alpha: float | None = None,
     beta: float | None = None,
     gamma: float | None = None,
+    weight: str = "sigma",
 ) -> tuple[FloatArray, FloatArray]:
     """The track-sensitive AoI weights of a view.
 
@@ -175,6 +206,9 @@ def aoi_weights(
         The index I_j (:data:`INDICES`) and the exponent b of σ_kj.
     alpha, beta, gamma
         α, β, γ; default: the view's scenario's.
+    weight : {"sigma", "range"}
+        What the index is divided by (:data:`WEIGHTS`): σ_kj^b, or r̂_kj^b, the distance
+        from the FC's estimate of track j to node k (the view must hold both positions).
 
     Returns
     -------
@@ -186,11 +220,28 @@ def aoi_weights(
     sc = view.scenario
     w = np.empty((view.n_nodes, view.n_tracks))
     nw = np.empty(view.n_nodes)
+    visibility = np.ascontiguousarray(view.visibility, dtype=np.int8)
+    if weight == "range":
+        if view.node_positions is None or view.track_positions is None:
+            raise ConfigError(
+                "aoi weight 'range' needs node positions: set layout.kind to 'uniform' or 'fixed'"
+            )
+        quantity = np.empty((view.n_nodes, view.n_tracks))
+        ranges_into(
+            visibility,
+            np.ascontiguousarray(view.node_positions, dtype=np.float64),
+            np.ascontiguousarray(view.track_positions, dtype=np.float64),
+            quantity,
+        )
+    elif weight == "sigma":
+        quantity = np.ascontiguousarray(view.variances, dtype=np.float64)
+    else:
+        raise ConfigError(f"unknown weight {weight!r} for policy 'aoi' (choose from sigma, range)")
     weights_into(
         np.ascontiguousarray(view.available, dtype=np.bool_),
         np.ascontiguousarray(view.ages, dtype=np.float64),
-        np.ascontiguousarray(view.visibility, dtype=np.int8),
-        np.ascontiguousarray(view.variances, dtype=np.float64),
+        visibility,
+        quantity,
         float(sc.alpha if alpha is None else alpha),
         float(sc.beta if beta is None else beta),
         float(sc.gamma if gamma is None else gamma),
@@ -225,8 +276,9 @@ def _finite_or_none(value: object, name: str) -> None:
         )
 
 
-#: The compiled state: (α, β, γ, age offset, index code, b) (6,) and the method's code (1,).
-State = namedtuple("State", "constants method")
+#: The compiled state: (α, β, γ, age offset, index code, b, range weight) (7,), the
+#: method's code (1,) and the nodes' positions (M, 2) (zeros unless the weight is range).
+State = namedtuple("State", "constants method nodes")
 
 
 @njit
@@ -237,6 +289,12 @@ def select_kernel(st: Any, fc: Any, prm: Any, sn: Any, p: int, t: int, available
     w = np.empty((m, ages.shape[0]))
     nw = np.empty(m)
     c = st.constants
+    if c[6] != 0.0:  # the journal's weight: r̂_kj, from the FC's estimates, for σ_kj
+        tracks = np.empty((ages.shape[0], 2))
+        for jj in range(ages.shape[0]):
+            tracks[jj, 0] = fc.state[fc.ids[jj], 0]
+            tracks[jj, 1] = fc.state[fc.ids[jj], 1]
+        ranges_into(vis, st.nodes, tracks, var)
     weights_into(available, ages, vis, var, c[0], c[1], c[2], c[3], int(c[4]), c[5],
                  out.shape[0], w, nw)  # fmt: skip
     solve_into(st.method[0], w, out.shape[0], nw, out)
@@ -267,6 +325,11 @@ class AoI(BasePolicy):
         b, the exponent of σ_kj in F_kj = I_j / σ_kj^b (default 1).
     alpha, beta, gamma : float, optional
         α, β, γ overriding the scenario's.
+    weight : {"sigma", "range"}
+        What I_j is divided by: σ_kj^b, the variance node k last reported (the paper;
+        default), or r̂_kj^b, the distance from the FC's estimate of track j to node k, at
+        least :data:`RANGE_MIN` (the authors' journal code; needs node positions, a
+        layout other than ``none``).
 
     Notes
     -----
@@ -284,6 +347,7 @@ class AoI(BasePolicy):
         alpha: float | None = None,
         beta: float | None = None,
         gamma: float | None = None,
+        weight: str = "sigma",
     ) -> None:
         self.method = method
         self.age = age
@@ -292,6 +356,12 @@ class AoI(BasePolicy):
         self.alpha = alpha
         self.beta = beta
         self.gamma = gamma
+        self.weight = weight
+
+    @property
+    def needs_positions(self) -> bool:
+        """Whether this policy needs node positions (the range weight)."""
+        return self.weight == "range"
 
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.endswith("_"))
@@ -317,6 +387,11 @@ class AoI(BasePolicy):
             )
         for name in ("alpha", "beta", "gamma"):
             _finite_or_none(getattr(self, name), name)
+        if self.weight not in WEIGHTS:
+            raise ConfigError(
+                f"unknown weight {self.weight!r} for policy 'aoi' (choose from "
+                f"{', '.join(WEIGHTS)})"
+            )
 
     def constants(self, scenario: Scenario) -> tuple[float, float, float]:
         """(α, β, γ): the policy's own, else the scenario's."""
@@ -343,6 +418,7 @@ class AoI(BasePolicy):
             alpha=alpha,
             beta=beta,
             gamma=gamma,
+            weight=self.weight,
         )
         return _solve(weights, view.capacity, METHOD_CODES[self.method], node_weight)
 
@@ -353,9 +429,20 @@ class AoI(BasePolicy):
         if self.method == "coverage" and not enumerable(sc.n_nodes, sc.n_selected):
             return None
         self.validate()
+        by_range = self.weight == "range"
+        if by_range and setting.node_positions is None:
+            raise ConfigError(
+                "aoi weight 'range' needs node positions: set layout.kind to 'uniform' or 'fixed'"
+            )
         constants = np.array([*self.constants(sc), 1.0 if self.age == "incremented" else 0.0,
-                              INDEX_CODES[self.index], float(self.quality)])  # fmt: skip
-        state = State(constants, np.array([METHOD_CODES[self.method]], dtype=np.intp))
+                              INDEX_CODES[self.index], float(self.quality),
+                              float(by_range)])  # fmt: skip
+        nodes = (
+            np.ascontiguousarray(setting.node_positions, dtype=np.float64)
+            if by_range
+            else np.zeros((sc.n_nodes, 2))
+        )
+        state = State(constants, np.array([METHOD_CODES[self.method]], dtype=np.intp), nodes)
         return Kernels(select_kernel, no_observe, state, sc.n_selected, run=run)
 
 
@@ -367,10 +454,12 @@ def journal(
     alpha: float | None = 0.1,
     beta: float | None = 0.5,
     gamma: float | None = -0.2,
+    weight: str = "sigma",
 ) -> AoI:
     """The preset ``aoi-journal``: :class:`AoI` with the constants of the authors' journal
     code (Howard, Martone, Buehrer, arXiv 2307.12936): a squared age, b = 0.5, α = 0.1,
     β = 0.5, γ = −0.2. Any option may still be given (``aoi-journal:method=coverage``)."""
     return AoI(
-        method=method, age=age, index=index, quality=quality, alpha=alpha, beta=beta, gamma=gamma
-    )
+        method=method, age=age, index=index, quality=quality, alpha=alpha, beta=beta,
+        gamma=gamma, weight=weight,
+    )  # fmt: skip

@@ -62,6 +62,11 @@ class View:
         s_j, the per-axis position variance of the FC's fused estimate of track j (half
         the trace of its position covariance), predicted with the constant-velocity model
         to this update period's CPI.
+    node_positions : (M, 2) float or None
+        Where the nodes are (m); None on a network without positions (the paper's).
+    track_positions : (J, 2) float or None
+        The FC's estimate of each active track's position (m), as it holds it (held or
+        predicted, by ``between_updates``); None in a hand-made view that gives none.
     """
 
     t: int
@@ -74,6 +79,8 @@ class View:
     variances: FloatArray
     scenario: Scenario
     track_variance: FloatArray
+    node_positions: FloatArray | None = None
+    track_positions: FloatArray | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -157,14 +164,22 @@ def make_view(
     variances: FloatArray,
     scenario: Scenario,
     track_variance: FloatArray | None = None,
+    node_positions: FloatArray | None = None,
+    track_positions: FloatArray | None = None,
 ) -> View:
     """Build a :class:`View` whose arrays are read-only (the FC's state cannot be edited).
 
-    ``track_variance`` defaults to ones (for hand-made views).
+    ``track_variance`` defaults to ones (for hand-made views); the positions to None.
     """
     s = np.ones(track_ids.shape[0]) if track_variance is None else track_variance
     _readonly(available, track_ids, ages, visibility, variances, s)
-    return View(t, cpi, capacity, available, track_ids, ages, visibility, variances, scenario, s)
+    nodes, tracks = (None if a is None else np.array(a, dtype=np.float64)
+                     for a in (node_positions, track_positions))  # fmt: skip
+    _readonly(*(a for a in (nodes, tracks) if a is not None))
+    return View(
+        t, cpi, capacity, available, track_ids, ages, visibility, variances, scenario, s,
+        nodes, tracks,
+    )  # fmt: skip
 
 
 def random_view(

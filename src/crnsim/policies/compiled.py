@@ -54,11 +54,15 @@ class Setting(NamedTuple):
         P, the number of node tracks of the run (for per-node-track state).
     truth : TargetHistory or None
         The ground truth, given only to a policy with ``uses_ground_truth = True``.
+    node_positions : (M, 2) float or None
+        Where the nodes are (m), known to the FC; None on a network without positions
+        (layout ``none``, the paper's).
     """
 
     scenario: Scenario
     n_node_tracks: int
     truth: Any = None
+    node_positions: Any = None
 
 
 class Kernels(NamedTuple):
