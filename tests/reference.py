@@ -163,12 +163,17 @@ def fusion_center_literal(
         known = set(active)  # after retirement, before this period's new tracks
         # Fusion.
         by_id: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
+        nearness: dict[int, list[float]] = {}  # for "closest": node to reported position
         for k in selected:
             for j, state, cov, _ in reports[k]:
                 by_id.setdefault(j, []).append((state, cov))
+                if truth.nodes is not None:
+                    nearness.setdefault(j, []).append(
+                        float(np.hypot(*(state[:2] - truth.nodes[k])))
+                    )
         peaks = []
         for j, items in by_id.items():
-            fused = fuse_literal(sc.fusion, items)
+            fused = fuse_literal(sc.fusion, items, nearness.get(j))
             if j in active:
                 peaks.append((t, j, active[j]["age"]))
                 active[j].update(state=fused[0], cov=fused[1], fresh=True, cov_cpi=n)
@@ -237,9 +242,12 @@ def a_max(sc: Scenario) -> int:
 
 
 def fuse_literal(
-    rule: str, items: list[tuple[np.ndarray, np.ndarray]]
+    rule: str, items: list[tuple[np.ndarray, np.ndarray]], rank: list[float] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fuse (state (4,), factored cov (3,)) items with full 4×4 matrices."""
+    """Fuse (state (4,), factored cov (3,)) items with full 4×4 matrices; ``closest`` takes
+    the item of the smallest ``rank`` (the first, if none is given)."""
+    if rule == "closest":
+        return items[0 if rank is None else int(np.argmin(rank))]
     states = [s for s, _ in items]
     covs = [kalman.covariance_matrix(c[None])[0] for _, c in items]
     if rule == "mean":

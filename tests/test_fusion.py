@@ -41,6 +41,20 @@ def test_covariance_intersection_weights_by_trace():
     np.testing.assert_allclose(p[0], (0.25 / 3) * np.array([4.0, 8.0]) / info)
 
 
+def test_closest_by_hand():
+    pos = np.array([[0.0, 0.0], [2.0, 4.0], [10.0, 10.0], [7.0, 7.0], [8.0, 8.0]])
+    vel = np.arange(10.0).reshape(5, 2)
+    cov = np.array([[1.0, 0.0, 2.0], [3.0, 1.0, 4.0], [5.0, 0.0, 5.0], [6, 0, 6], [7, 0, 7]])
+    group = np.array([0, 0, 1, 1, 1])
+    # group 0: row 1 is nearer; group 1: rows 3 and 4 tie, the first of them wins
+    p, v, c = make_rule("closest")(group, 2, pos, vel, cov, np.array([3.0, 1.0, 9.0, 2.0, 2.0]))
+    np.testing.assert_array_equal(p, pos[[1, 3]])
+    np.testing.assert_array_equal(v, vel[[1, 3]])
+    np.testing.assert_array_equal(c, cov[[1, 3]])
+    p, _, _ = make_rule("closest")(group, 2, pos, vel, cov)  # no rank: the first row
+    np.testing.assert_array_equal(p, pos[[0, 2]])
+
+
 @settings(max_examples=30, deadline=None)
 @given(rule=st.sampled_from(sorted(RULES)), n=st.integers(1, 5), seed=st.integers(0, 9999))
 def test_rules_equal_the_full_matrix_formulas(rule, n, seed):

@@ -28,6 +28,15 @@ OPTIONS = {
         "noise.sigma0": 2.0,
         "track_timeout": 8,
     },
+    # The journal's FC: the report of the node nearest to the position it reports.
+    "disk-closest": {
+        "layout.kind": "uniform",
+        "sensing.kind": "disk",
+        "sensing.coverage": 0.3,
+        "noise.kind": "range",
+        "fusion": "closest",
+        "capacity": 8,
+    },
 }
 
 #: Every built-in policy, method, age and reward; UCB also with a non-default c.

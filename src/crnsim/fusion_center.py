@@ -17,6 +17,7 @@ the active tracks and the reports, never to every id ever seen.
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from typing import Any
 
@@ -27,6 +28,7 @@ from crnsim import kalman
 from crnsim.codes import NOT_VISIBLE, UNKNOWN, VISIBLE
 from crnsim.engine.jit import njit
 from crnsim.fusion import CODES, fuse_groups
+from crnsim.fusion.base import Fusion as _Rule
 from crnsim.scenario import Scenario
 
 FloatArray = npt.NDArray[np.float64]
@@ -46,10 +48,12 @@ BoolArray = npt.NDArray[np.bool_]
 FCState = namedtuple(
     "FCState",
     "active closed state cov age visibility variances ids counters last_selected "
-    "chosen reported fused was_active scratch_ids cov_cpi",
+    "chosen reported fused was_active scratch_ids cov_cpi nodes",
 )
 
 #: Scalars of the FC, as one float array: see :func:`fc_params`.
+#: The code of the ``closest`` rule (its rows are ranked by distance).
+CLOSEST = int(_Rule.CLOSEST)
 P_NODES, P_FLAG_HOLD, P_FUSION, P_AGE_CPI, P_PREDICT, P_REPORT_FILTER, P_DT = range(7)
 P_QPP, P_QPV, P_QVV = 7, 8, 9
 
@@ -82,9 +86,11 @@ def fc_params(sc: Scenario) -> FloatArray:
     return p
 
 
-def new_state(n_nodes: int, n_ids: int) -> Any:
-    """An empty FC for ``n_ids`` target ids."""
+def new_state(n_nodes: int, n_ids: int, nodes: Any = None) -> Any:
+    """An empty FC for ``n_ids`` target ids; ``nodes`` (M, 2) the nodes' positions (zeros
+    on a network without positions)."""
     n = max(n_ids, 1)
+    where = np.zeros((n_nodes, 2)) if nodes is None else np.array(nodes, dtype=np.float64)
     return FCState(
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.bool_),
@@ -102,6 +108,7 @@ def new_state(n_nodes: int, n_ids: int) -> Any:
         np.zeros(n, dtype=np.bool_),
         np.zeros(n, dtype=np.intp),
         np.zeros(n, dtype=np.intp),
+        where,
     )
 
 
@@ -292,21 +299,29 @@ def fuse_reports(
     fc: Any, prm: FloatArray, sn: Any, rows: IntArray, n_kept: int, gid: IntArray
 ) -> tuple[Any, Any]:
     """Step 7's fusion: each reported id's rows fused (``fusion``) into (states (G, 4),
-    factored covariances (G, 3)), groups in the order of ``gid``."""
+    factored covariances (G, 3)), groups in the order of ``gid``. For ``closest`` a row's
+    rank is the distance from its node to the position it reports."""
     n_groups = gid.shape[0]
     group = np.empty(n_kept, dtype=np.intp)
     r_state = np.empty((n_kept, 4))
     r_cov = np.empty((n_kept, 3))
+    rank = np.zeros(n_kept)
+    closest = int(prm[P_FUSION]) == CLOSEST
     for r in range(n_kept):
         row = rows[r]
-        group[r] = fc.scratch_ids[sn.target_of[sn.track[row]]]
+        trk = sn.track[row]
+        group[r] = fc.scratch_ids[sn.target_of[trk]]
         for c in range(4):
             r_state[r, c] = sn.state[row, c]
         for c in range(3):
             r_cov[r, c] = sn.cov[row, c]
+        if closest:
+            k = sn.node_of[trk]
+            dx, dy = r_state[r, 0] - fc.nodes[k, 0], r_state[r, 1] - fc.nodes[k, 1]
+            rank[r] = math.sqrt(dx * dx + dy * dy)
     f_state = np.empty((n_groups, 4))
     f_cov = np.empty((n_groups, 3))
-    fuse_groups(int(prm[P_FUSION]), group, n_groups, r_state, r_cov, f_state, f_cov)
+    fuse_groups(int(prm[P_FUSION]), group, n_groups, r_state, r_cov, f_state, f_cov, rank)
     return f_state, f_cov
 
 

@@ -144,7 +144,7 @@ class FCRun:
         self.state = None if self.kernels is None else self.kernels.state
         #: The nodes push (a distributed policy): K[t] varies in size; else it is C.
         self.pushes = bool(getattr(policy, "distributed", False))
-        self.fc = fcm.new_state(sc.n_nodes, n_ids)
+        self.fc = fcm.new_state(sc.n_nodes, n_ids, self.nodes)
         self.prm = fcm.fc_params(sc)
         per_period = max(int(sc.mean_targets) + 8, 16)
         width = sc.n_selected if self.kernels is None else self.kernels.width

@@ -2,6 +2,7 @@
 
 from crnsim.errors import ConfigError
 from crnsim.fusion.base import Fusion, FusionRule, fuse_groups
+from crnsim.fusion.closest import ClosestFusion
 from crnsim.fusion.information import InformationFusion
 from crnsim.fusion.intersection import CovarianceIntersection
 from crnsim.fusion.mean import MeanFusion
@@ -10,6 +11,7 @@ RULES: dict[str, type[FusionRule]] = {
     "mean": MeanFusion,
     "information": InformationFusion,
     "covariance-intersection": CovarianceIntersection,
+    "closest": ClosestFusion,
 }
 
 
@@ -30,6 +32,7 @@ CODES: dict[str, int] = {name: int(rule.code) for name, rule in RULES.items()}
 __all__ = [
     "CODES",
     "RULES",
+    "ClosestFusion",
     "CovarianceIntersection",
     "Fusion",
     "FusionRule",

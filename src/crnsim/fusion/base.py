@@ -26,6 +26,7 @@ class Fusion(IntEnum):
     MEAN = 0
     INFORMATION = 1
     INTERSECTION = 2
+    CLOSEST = 3
 
 
 @njit
@@ -37,14 +38,30 @@ def fuse_groups(
     cov: FloatArray,
     out_state: FloatArray,
     out_cov: FloatArray,
+    rank: FloatArray,
 ) -> None:
     """Fuse report rows by group into ``out_state`` (G, 4) and ``out_cov`` (G, 3), in place.
 
+    ``CLOSEST``: the row of the smallest ``rank`` (R,) of each group, the first of equals
+    (the FC ranks a report by the distance from its node to the position it reports);
+    ``rank`` is read by no other rule.
     ``MEAN``: the simple average of states and of covariances (the paper).
     ``INFORMATION``: P⁻¹ = Σ Pᵢ⁻¹, x = P Σ Pᵢ⁻¹ xᵢ. ``INTERSECTION``: the same with weights
     ωᵢ ∝ 1/tr Pᵢ, Σ ωᵢ = 1 per group. With factored covariances each 4×4 inverse is a 2×2
     one. Sums run in row order.
     """
+    if code == Fusion.CLOSEST:
+        best = np.full(n_groups, -1, dtype=np.intp)
+        for r in range(group.shape[0]):
+            g = group[r]
+            if best[g] < 0 or rank[r] < rank[best[g]]:
+                best[g] = r
+        for g in range(n_groups):
+            for i in range(4):
+                out_state[g, i] = state[best[g], i]
+            for i in range(3):
+                out_cov[g, i] = cov[best[g], i]
+        return
     acc = np.zeros((n_groups, 7))
     count = np.zeros(n_groups)
     inv_trace = np.zeros(n_groups)
@@ -103,7 +120,13 @@ class FusionRule:
     code: Fusion = Fusion.MEAN
 
     def __call__(
-        self, group: IntArray, n_groups: int, pos: FloatArray, vel: FloatArray, cov: FloatArray
+        self,
+        group: IntArray,
+        n_groups: int,
+        pos: FloatArray,
+        vel: FloatArray,
+        cov: FloatArray,
+        rank: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Fuse reports.
 
@@ -117,6 +140,8 @@ class FusionRule:
             Reported position and velocity.
         cov : (R, 3)
             Reported factored covariance.
+        rank : (R,), optional
+            The rank of each row for ``closest`` (default: all equal, the first row wins).
 
         Returns
         -------
@@ -133,6 +158,7 @@ class FusionRule:
             np.ascontiguousarray(cov, dtype=np.float64),
             out_state,
             out_cov,
+            np.zeros(len(group)) if rank is None else np.ascontiguousarray(rank, dtype=np.float64),
         )
         return out_state[:, :2], out_state[:, 2:], out_cov
 

@@ -56,6 +56,15 @@ class IntersectionFusion(Fusion):
     code = int(Code.INTERSECTION)
 
 
+class ClosestFusion(Fusion):
+    """The report of the node closest to the target (the journal's FC): each track takes
+    the report whose node is nearest to the position it reports. Needs node positions."""
+
+    kind = "closest"
+    code = int(Code.CLOSEST)
+    needs_positions: ClassVar[bool] = True
+
+
 FAMILY = add_family(
     Family(
         "fusion",
@@ -67,7 +76,14 @@ FAMILY = add_family(
         "the fusion kernels)",
     )
 )
-for _cls in (MeanFusion, InformationFusion, IntersectionFusion):
+for _cls in (MeanFusion, InformationFusion, IntersectionFusion, ClosestFusion):
     FAMILY.register(_cls)
 
-__all__ = ["FAMILY", "Fusion", "InformationFusion", "IntersectionFusion", "MeanFusion"]
+__all__ = [
+    "FAMILY",
+    "ClosestFusion",
+    "Fusion",
+    "InformationFusion",
+    "IntersectionFusion",
+    "MeanFusion",
+]

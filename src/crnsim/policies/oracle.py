@@ -268,7 +268,7 @@ class Oracle(KernelPolicy):
         state = State(
             arrays,
             constants,
-            fcm.new_state(sc.n_nodes, n_ids),
+            fcm.new_state(sc.n_nodes, n_ids, setting.node_positions),
             fcm.new_record(1, sc.n_selected, sc.n_nodes, n_ids),
             fcm.new_reports(setting.n_node_tracks),
             np.empty((n_ids, 2)),
