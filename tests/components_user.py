@@ -6,6 +6,7 @@ import numpy as np
 from pydantic import Field
 
 from crnsim.model.filter import Filter
+from crnsim.model.layout import Layout
 from crnsim.model.noise import Noise
 from crnsim.model.sensing import PaperSensing, Sensing
 
@@ -97,3 +98,22 @@ class InitBug(Sensing):
 
     def __init__(self, **options):
         raise RuntimeError("my init bug")
+
+
+class PerMeasurement(Noise):
+    """Claims a variance per measurement, which only crnsim's range kind can have."""
+
+    kind = "per-measurement"
+    per_measurement = True
+
+    def variance(self, rng, position, n_nodes):
+        return np.ones((position.shape[0], n_nodes))
+
+
+class NoWhere(Layout):
+    """Says it has positions and returns None."""
+
+    kind = "nowhere"
+
+    def positions(self, rng, n_nodes, region_size):
+        return None

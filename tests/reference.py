@@ -152,10 +152,12 @@ def fusion_center_literal(
                 )
                 reports[k].append((int(nodes.target[trk]), state, nodes.snap_cov[row], float(var)))
         # Retirement.
+        heard = {j for k in selected for j, *_ in reports[k]}
         for k in selected:
             now = {j for j, *_ in reports[k]}
             for j in list(active):
-                if table.get((k, j)) == VISIBLE and j not in now:
+                # lost by k, and reported by no selected node in this period
+                if table.get((k, j)) == VISIBLE and j not in now and j not in heard:
                     del active[j]  # a later report of j starts a new track
                     for kk in range(m):
                         table.pop((kk, j), None)

@@ -525,3 +525,52 @@ def test_a_sweep_varies_the_coverage_of_a_disk_network(tmp_path):
     # Wider disks see more targets: fewer missed, for both policies and both runs.
     missed = runs.groupby("sensing.coverage")["mean_missed"].mean()
     assert missed[0.3] < missed[0.02]
+
+
+@pytest.mark.parametrize("policy", ["aoi", "random"])
+def test_a_track_reported_by_one_polled_node_and_lost_by_another_goes_on(policy):
+    """Coverage that moves: when one polled node lost a track and another polled node reports
+    it, the FC keeps the track (fused, its peak age recorded); it is not retired and started
+    again in the same period. Every track active in t − 1 and fused in t has its peak."""
+    sc = Scenario(n_cpi=3000, track_timeout=3, **{"layout.kind": "uniform", "sensing.kind": "disk"})
+    res = simulate(sc, policy, seed=0)
+    tr, pk = res.tracks, res.peaks
+    before = set(zip(tr["t"] + 1, tr["track_id"], strict=True))
+    going_on = [(t, j) for t, j in zip(tr["t"], tr["track_id"], strict=True) if (t, j) in before]
+    fused = {(t, j) for (t, j), a in zip(going_on, tr.set_index(["t", "track_id"]).loc[going_on,
+             "age"], strict=True) if a == 1.0}  # fmt: skip
+    peaks = set(zip(pk["t"], pk["track_id"], strict=True))
+    assert len(fused) > 1000
+    assert fused <= peaks, sorted(fused - peaks)[:5]
+
+
+def test_components_that_claim_what_they_cannot_give_are_one_line():
+    from crnsim.errors import UserCodeError
+
+    with pytest.raises(ConfigError, match=r"^field 'noise.kind': .*per_measurement"):
+        Scenario(noise="tests.components_user:PerMeasurement")
+    sc = Scenario(n_cpi=50, layout="tests.components_user:NoWhere", noise="range:reference=100")
+    with pytest.raises(UserCodeError, match=r"NoWhere.positions returned None, but has_pos"):
+        simulate(sc, "aoi", 0)
+
+
+def test_a_policy_cannot_move_the_nodes_and_the_env_refuses_the_range_weight():
+    from crnsim.policies import AoI
+
+    seen = []
+
+    class Peek(AoI):
+        def kernels(self, setting):
+            seen.append(setting.node_positions)
+            return super().kernels(setting)
+
+    sc = Scenario(n_cpi=60, **DISK)
+    simulate(sc, Peek(weight="range"), 0)
+    assert not seen[0].flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        seen[0][0, 0] += 300.0
+    pytest.importorskip("gymnasium")
+    from crnsim.envs import PolicyAgent
+
+    with pytest.raises(ConfigError, match=r"needs node and track positions"):
+        PolicyAgent("aoi:weight=range", sc)

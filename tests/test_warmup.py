@@ -52,7 +52,7 @@ def test_a_cold_first_run_says_it_compiles_and_a_warm_one_says_nothing(cold, mon
     ensure_compiled(workers=1)
     said = err.getvalue()
     assert said.count("\n") == 1 and warmup.COMPILE_MESSAGE in said  # one line, in a log
-    assert "about 30 s" in said and cold == list(warmup.JOBS)
+    assert "1-2 min idle" in said and cold == list(warmup.JOBS)
     ensure_compiled(workers=1)
     assert err.getvalue() == said  # warm: not a word, no work
     assert cold == list(warmup.JOBS)

@@ -119,7 +119,7 @@ def run(
         Path | None,
         typer.Option(
             help="TOML file of Scenario fields (p_s = birth_rate, p_o = observe_prob, …) and "
-            "component sections ([sensing] kind = …)."
+            "component sections (\\[sensing] kind = …)."
         ),
     ] = None,
     preset: Annotated[
@@ -267,8 +267,7 @@ def reproduce(
 ) -> None:
     """Reproduce the paper's six figures, their data, and a report of which claims hold.
 
-    With --policy or --config it redraws them for your policies or scenario; the report
-    then says what differs from the paper's setting."""
+    With --policy or --config it redraws them for yours; the report says what differs."""
     from crnsim.paper.reproduce import QUICK, run_reproduce
 
     note_quick_runs(ctx, quick, runs, QUICK["runs"])

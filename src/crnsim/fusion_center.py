@@ -222,19 +222,24 @@ def report_rows(fc: Any, sn: Any, p: int, rows: IntArray) -> int:
 @njit(inline=True)
 def retire(fc: Any, selected: IntArray) -> tuple[int, int]:
     """Step 6: an active track that a selected node had VISIBLE and no longer reports is
-    retired for good (its table row cleared). The tracks kept are compacted to the front of
-    ``fc.ids`` and marked ``was_active`` (step 5's Ñ). Returns (kept, retired)."""
+    retired (its table row cleared), unless another selected node reports it in this period
+    (coverage that changes as targets move: the target left one node's view, not the
+    scene; in the paper's model it never happens). The tracks kept are compacted to the
+    front of ``fc.ids`` and marked ``was_active`` (step 5's Ñ). Returns (kept, retired)."""
     ids, m = fc.ids, fc.last_selected.shape[0]
     n_retired = 0
     n_known = 0
     for jj in range(fc.counters[0]):
         j = ids[jj]
-        drop = False
+        lost = False
+        heard = False
         for c in range(selected.shape[0]):
             k = selected[c]
-            if fc.visibility[j, k] == VISIBLE and not fc.reported[j, k]:
-                drop = True
-        if drop:
+            if fc.reported[j, k]:
+                heard = True
+            elif fc.visibility[j, k] == VISIBLE:
+                lost = True
+        if lost and not heard:
             fc.active[j] = False
             fc.closed[j] = True
             n_retired += 1

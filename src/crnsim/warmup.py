@@ -30,9 +30,7 @@ from typing import Any
 __all__ = ["COMPILE_MESSAGE", "JOBS", "is_warm", "stamp_path", "warm_up"]
 
 #: What a command says before it compiles.
-COMPILE_MESSAGE = (
-    "compiling the engine, once per version of its code: about 30 s idle, longer under load"
-)
+COMPILE_MESSAGE = "compiling the engine (once per code version: 1-2 min idle)"
 
 #: The tiny runs of the warm-up, in groups a process each can run.
 JOBS = ("compiled", "python")
@@ -89,6 +87,12 @@ def run_job(name: str) -> str:
         # A Python policy through the Python driver; a traced run (animate, Fig. 1).
         simulate(sc, _FirstAvailable(), seed=1)
         simulate(sc, "aoi", seed=1, trace=True)
+        # The journal's network: its targets, disk coverage, range noise, the closest report.
+        journal = sc.replace(
+            dt=0.2, update_prob=1.0, targets="journal", layout="uniform", sensing="disk",
+            noise="range", fusion="closest",
+        )  # fmt: skip
+        simulate(journal, "aoi-journal:weight=range", seed=1)
     else:
         raise ValueError(f"unknown warm-up job {name!r} (one of {', '.join(JOBS)})")
     return name

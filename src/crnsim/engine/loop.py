@@ -133,12 +133,15 @@ class FCRun:
     ) -> None:
         sc = scenario
         self.scenario, self.policy, self.rng, self.tracks = sc, policy, rng, tracks
+        #: The nodes' positions, this run's own read-only copy (a policy cannot move them).
         self.nodes = None if nodes is None else np.array(nodes, dtype=np.float64)
+        if self.nodes is not None:
+            self.nodes.flags.writeable = False
         self.name = qualified_name(policy)  # module.Class, in messages
         given = truth if getattr(policy, "uses_ground_truth", False) else None
         #: The policy's compiled kernels, or None: it runs through the Python driver.
         try:
-            self.kernels = kernels_of(policy, Setting(sc, tracks.size, given, nodes))
+            self.kernels = kernels_of(policy, Setting(sc, tracks.size, given, self.nodes))
         except BaseException as exc:  # a user's kernels() is the user's code
             raise_user_error(exc, policy, "kernels")
         self.state = None if self.kernels is None else self.kernels.state

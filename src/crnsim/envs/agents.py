@@ -72,6 +72,11 @@ class PolicyAgent:
         seed: int | None = None,
     ) -> None:
         self.policy = resolve(policy)
+        if getattr(self.policy, "needs_positions", False):
+            raise ConfigError(
+                f"PolicyAgent: policy {label(policy)!r} needs node and track positions, "
+                "which the environment's observation does not hold"
+            )
         self.scenario = check_scenario(scenario)
         self.action = check_choice(action, "action", ACTIONS)
         self.reset(seed)

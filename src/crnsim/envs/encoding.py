@@ -155,7 +155,9 @@ def view_from(obs: Observation, scenario: Scenario) -> View:
     """The :class:`View` an observation shows, for a crnsim policy.
 
     The observation holds no track ids and no CPI: the tracks are numbered 0 … J−1 in their
-    observation order and ``cpi`` is −1 (no built-in policy reads either).
+    observation order and ``cpi`` is −1 (no built-in policy reads either). It holds no
+    positions either: a policy that needs them (``aoi:weight=range``) is refused by
+    :class:`~crnsim.envs.agents.PolicyAgent`.
     """
     j = int(np.count_nonzero(obs["track_mask"]))
     vis = np.array(obs["visibility"][:, :j], dtype=np.int8)

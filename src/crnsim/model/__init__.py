@@ -68,7 +68,7 @@ def describe(family_name: str | None = None) -> str:
 
     lines: list[str] = []
     for fam in families() if family_name is None else [family(family_name)]:
-        state = "open: your own kinds run" if fam.open else "crnsim's kinds only"
+        state = "your own kinds run too" if fam.open else "only crnsim's kinds, for now"
         lines.append(f"{fam.name}: {fam.summary} ({state})")
         for kind in fam.available():
             try:
@@ -84,10 +84,18 @@ def describe(family_name: str | None = None) -> str:
             for name, info in cls.model_fields.items():
                 alias = cls.aliases.get(name)
                 also = f" (or {alias})" if alias else ""
-                text = f"{fam.name}.{name}{also} = {info.default!r}: {info.description or ''}"
+                text = f"{fam.name}.{name}{also} = {_shown(info)}: {info.description or ''}"
                 lines += textwrap.wrap(text, 78, initial_indent="    ", subsequent_indent="      ")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _shown(info: Any) -> str:
+    """An option's default as ``crnsim components`` shows it: required, or short."""
+    if info.is_required():
+        return "(required)"
+    value = info.get_default(call_default_factory=True)
+    return f"{value:.6g}" if isinstance(value, float) else repr(value)
 
 
 __all__ = [

@@ -115,9 +115,14 @@ def check_positions(comp: Layout, out: Any, n_nodes: int) -> FloatArray | None:
     :class:`~crnsim.errors.UserCodeError`."""
     from crnsim.errors import UserCodeError, qualified_name
 
-    if out is None:
-        return None
     where = f"{qualified_name(comp)}.positions"
+    if out is None:
+        if comp.has_positions:
+            raise UserCodeError(
+                f"{where} returned None, but has_positions is True (return an ({n_nodes}, 2) "
+                "array, or set has_positions = False)"
+            )
+        return None
     arr = np.asarray(out)
     if arr.shape != (n_nodes, 2):
         raise UserCodeError(f"{where} returned shape {arr.shape}, expected ({n_nodes}, 2)")

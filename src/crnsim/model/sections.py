@@ -222,6 +222,12 @@ def check_together(comps: Components, n_nodes: int, dt: float) -> None:
                 f"field '{name}.kind': {kind_of(type(comp))!r} needs node positions: set "
                 "layout.kind to 'uniform' or 'fixed'"
             )
+    if comps.noise.per_measurement and not isinstance(comps.noise, noise.RangeNoise):
+        raise ConfigError(
+            f"field 'noise.kind': {kind_of(type(comps.noise))!r} sets per_measurement, which "
+            "only crnsim's 'range' kind can do in this version (its variance is computed in "
+            "the node stage's compiled kernel); define variance() per pair instead"
+        )
     if (
         isinstance(comps.noise, noise.RangeNoise)
         and comps.noise.reference is None

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from crnsim.errors import ConfigError
 from crnsim.model.base import Component
@@ -194,13 +194,16 @@ class JournalTargets(Targets):
         "stationary law.",
     )
 
+    @field_validator("inner")
+    @classmethod
+    def _inner_fits(cls, inner: float, info: ValidationInfo) -> float:
+        size = info.data.get("region_size")
+        if size is not None and 2.0 * inner >= size:
+            raise ValueError(f"must be less than half of region_size ({size:g}), got {inner:g}")
+        return inner
+
     @model_validator(mode="after")
     def _check(self) -> JournalTargets:
-        if 2.0 * self.inner >= self.region_size:
-            raise ValueError(
-                f"inner ({self.inner:g}) must be less than half of region_size "
-                f"({self.region_size:g})"
-            )
         if isinstance(self.initial_targets, int) and not 0 <= self.initial_targets <= 10**7:
             raise ValueError(
                 f"initial_targets must be from 0 to 10000000, got {self.initial_targets}"
@@ -249,7 +252,7 @@ class JournalTargets(Targets):
         if retire > 1.0:
             raise ConfigError(
                 f"field 'targets.retire_rate': p_r × {factor:g} × dt = {retire:.3g} is a "
-                f"probability per step of dt = {dt:g} s over 1 (lower dt, the rate or the "
+                f"probability per step of dt = {dt:g} s, more than 1 (lower dt, the rate or the "
                 "zone factors)"
             )
         name = "stay_prob" if isinstance(self.stay_prob, float) else "stay_min"
@@ -258,7 +261,7 @@ class JournalTargets(Targets):
         if end > 1.0:
             raise ConfigError(
                 f"field 'targets.{name}': (1 − p + o) × dt = {end:.3g}, the probability that "
-                f"a turn ends in a step of dt = {dt:g} s, is over 1 (lower dt or "
+                f"a turn ends in a step of dt = {dt:g} s, is more than 1 (lower dt or "
                 f"turn_offset, or raise {name})"
             )
 

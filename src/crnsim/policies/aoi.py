@@ -437,8 +437,8 @@ class AoI(BasePolicy):
         constants = np.array([*self.constants(sc), 1.0 if self.age == "incremented" else 0.0,
                               INDEX_CODES[self.index], float(self.quality),
                               float(by_range)])  # fmt: skip
-        nodes = (
-            np.ascontiguousarray(setting.node_positions, dtype=np.float64)
+        nodes = (  # a copy of its own: writable, as the kernels are compiled for
+            np.array(setting.node_positions, dtype=np.float64)
             if by_range
             else np.zeros((sc.n_nodes, 2))
         )

@@ -298,7 +298,8 @@ def _named(exc: ConfigError, label: str) -> ConfigError:
 def _import(module: str, attr: str, text: str) -> Any:
     unknown = (
         f"unknown policy {text!r}: {module!r} is neither a registered policy "
-        f"({', '.join(available())}) nor an importable module"
+        f"({', '.join(available())}) nor an importable module (is its folder on "
+        "PYTHONPATH?)"
     )
     return import_attr(module, attr, f"policy {text!r}", unknown)
 
