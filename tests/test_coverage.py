@@ -574,3 +574,29 @@ def test_a_policy_cannot_move_the_nodes_and_the_env_refuses_the_range_weight():
 
     with pytest.raises(ConfigError, match=r"needs node and track positions"):
         PolicyAgent("aoi:weight=range", sc)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"sensing": "disk", "noise": "range"},
+        {"sensing": "disk:coverage=0.2", "noise": "range:reference=50"},
+        {"noise": "range:reference=100"},
+    ],
+)
+def test_the_typical_range_variance_is_the_mean_over_where_targets_are_seen(kw):
+    """info-gain's prior: (σ₀²/r²)·E[d²] over a disk's targets, or between two points
+    uniform in the square; checked by Monte Carlo (the floor d_min is negligible)."""
+    from crnsim.model.sections import typical_variance
+
+    sc = Scenario(layout="uniform", **kw)
+    comps, rng = sc.components, np.random.default_rng(0)
+    nz, n = comps.noise, 400_000
+    if "disk" in kw.get("sensing", ""):
+        d2 = (comps.sensing.radius(1000.0) * np.sqrt(rng.random(n))) ** 2
+        r = nz.reference or comps.sensing.radius(1000.0)
+    else:
+        d2 = ((rng.random((n, 2)) - rng.random((n, 2))) * 1000.0) ** 2
+        d2, r = d2.sum(axis=1), nz.reference
+    want = (nz.sigma0**2 / r**2 * np.maximum(d2, nz.min_range**2)).mean()
+    assert typical_variance(comps) == pytest.approx(want, rel=0.01)

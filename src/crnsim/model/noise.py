@@ -113,7 +113,8 @@ class RangeNoise(Noise):
 
     @property
     def typical_variance(self) -> float:
-        """σ₀²/2, the mean variance of a target uniform in the disk of radius r."""
+        """σ₀²/2, the mean variance of a target uniform in a disk of radius r; the network's
+        (which knows the disk and r) is :func:`crnsim.model.sections.typical_variance`."""
         return self.sigma0**2 / 2.0
 
 

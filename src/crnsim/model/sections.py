@@ -251,6 +251,20 @@ def reference_range(comps: Components) -> float:
     return comps.sensing.radius(region_of(comps))
 
 
+def typical_variance(comps: Components) -> float:
+    """A typical σ_kj (m²) of the network, what a policy assumes of a pair it knows nothing
+    of: the noise's own, or for ``range`` noise (σ₀²/r²)·E[d²], with E[d²] = R²/2 for a
+    target uniform in a disk of radius R (disk sensing) and L²/3 between two points uniform
+    in the square region otherwise (the floor d_min left out)."""
+    nz = comps.noise
+    if not isinstance(nz, noise.RangeNoise):
+        return float(nz.typical_variance)
+    scale, _ = nz.terms(reference_range(comps))
+    if isinstance(comps.sensing, sensing.DiskSensing):
+        return scale * comps.sensing.radius(region_of(comps)) ** 2 / 2.0
+    return scale * region_of(comps) ** 2 / 3.0
+
+
 def region_of(comps: Components) -> float:
     """L, the side of the targets' square region (m)."""
     return float(getattr(comps.targets, "region_size", 1000.0))

@@ -36,8 +36,10 @@ if TYPE_CHECKING:
 def unknown_precision(scenario: Scenario) -> float:
     """p_o / E[σ]: the expected precision of a node the FC has never polled about a track
     (the sensing component's share of visible pairs over the noise's typical σ)."""
+    from crnsim.model.sections import typical_variance
+
     comps = scenario.components
-    return float(comps.sensing.share / comps.noise.typical_variance)
+    return float(comps.sensing.share / typical_variance(comps))
 
 
 @njit
