@@ -600,3 +600,17 @@ def test_the_typical_range_variance_is_the_mean_over_where_targets_are_seen(kw):
         d2, r = d2.sum(axis=1), nz.reference
     want = (nz.sigma0**2 / r**2 * np.maximum(d2, nz.min_range**2)).mean()
     assert typical_variance(comps) == pytest.approx(want, rel=0.01)
+
+
+def test_crnsim_run_says_which_components_are_not_the_papers(tmp_path):
+    from typer.testing import CliRunner
+
+    from crnsim.cli import app
+
+    toml = tmp_path / "disk.toml"
+    toml.write_text('[layout]\nkind = "uniform"\n[sensing]\nkind = "disk"\ncoverage = 0.2\n')
+    res = CliRunner().invoke(app, ["run", "--config", str(toml), "--n-cpi", "60"])
+    assert res.exit_code == 0, res.output
+    assert "components: layout uniform, sensing disk:coverage=0.2\n" in res.output
+    plain = CliRunner().invoke(app, ["run", "--n-cpi", "60"])
+    assert plain.exit_code == 0 and "components:" not in plain.output

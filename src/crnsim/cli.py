@@ -26,6 +26,7 @@ from crnsim.cli_common import (
     Workers,
     _error_axis,
     build_scenario,
+    changed_components,
     components,
     console,
     elapsed,
@@ -211,6 +212,9 @@ def run(
         except ConfigError as exc:
             fail(str(exc))
     summary = result.summary()
+    changed = changed_components(result.scenario)
+    if changed:
+        console.print(f"components: {changed}", highlight=False, markup=False)
     print_summary(
         f"crnsim run: M = {result.scenario.n_nodes}, C = {result.scenario.capacity} "
         f"(load {summary['mean_load']:.2f} ± {summary['load_sd']:.2f} reports per period), "

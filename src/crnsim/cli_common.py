@@ -117,6 +117,15 @@ def _error_axis(value: str) -> bool:
     return value == "log"
 
 
+def changed_components(sc: Scenario) -> str:
+    """The families whose component is not the paper's default, as ``family spec`` pairs
+    (``"layout uniform, sensing disk:coverage=0.2"``); empty for the paper's model."""
+    paper = Scenario().components
+    return ", ".join(
+        f"{name} {comp.spec()}" for name, comp in sc.components.items() if comp != paper.get(name)
+    )
+
+
 def policy_from_options(
     spec: str,
     *,
