@@ -99,6 +99,7 @@ def fusion_center_literal(
         "peaks": [],
     }
     update_cpis = set(nodes.update_cpis.tolist())
+    cap = _capacities(sc, rng, len(update_cpis))
     t = 0
     last_cpi = -1
     for n in range(sc.n_cpi):
@@ -118,7 +119,7 @@ def fusion_center_literal(
         view = make_view(
             t=t,
             cpi=n,
-            capacity=sc.n_selected,
+            capacity=cap[t - 1],
             available=flag.copy(),
             track_ids=np.array(ids, dtype=np.intp),
             ages=np.array([active[j]["age"] for j in ids], dtype=float),
@@ -241,6 +242,22 @@ def position_variance(track: dict[str, Any], n: int, sc: Scenario) -> float:
 
 def a_max(sc: Scenario) -> int:
     return sc.flag_hold
+
+
+def _capacities(sc: Scenario, rng: np.random.Generator, n_periods: int) -> list[int]:
+    """C_t of each period: min(C, M), or for a ``rate`` capacity ⌊x⌋ + [u_t < frac(x)],
+    x = M δ Δt, u_t the uniforms of the capacity's stream (the child (1 << 40) + 5 of the
+    policy stream's seed), capped at M."""
+    comp = sc.components.capacity
+    if comp.kind != "rate":
+        return [sc.n_selected] * n_periods
+    seq = rng.bit_generator.seed_seq
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, (1 << 40) + 5))
+    u = np.random.default_rng(child).random(n_periods)
+    x = sc.n_nodes * comp.rate * sc.dt
+    return [
+        min(sc.n_nodes, int(np.floor(x)) + int(u[i] < x - np.floor(x))) for i in range(n_periods)
+    ]
 
 
 def fuse_literal(

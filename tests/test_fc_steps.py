@@ -24,7 +24,7 @@ def snapshots(rows=(0, 1, 2, 3)) -> Snapshots:
     cov = np.array([[1.0 + t, 0.0, 1.0] for t in rows])
     return Snapshots(np.array([7]), np.zeros((1, M), dtype=np.intp),
                      np.array([0, rows.size]), rows, state, cov, SIGMA_OF[rows], NODE_OF,
-                     TARGET_OF)  # fmt: skip
+                     TARGET_OF, np.array([M], dtype=np.intp))  # fmt: skip
 
 
 def params(**kw) -> np.ndarray:

@@ -28,6 +28,9 @@ OPTIONS = {
         "noise.sigma0": 2.0,
         "track_timeout": 8,
     },
+    # The journal's rate limit: C_t = 7 or 8 (M δ Δt = 7.5), and 1 or 2 (1.5).
+    "rate": {"capacity": "rate:rate=0.5"},
+    "rate-small": {"capacity": "rate:rate=0.1", "fusion": "information"},
     # The journal's FC: the report of the node nearest to the position it reports.
     "disk-closest": {
         "layout.kind": "uniform",
@@ -90,7 +93,7 @@ def _network(kw, n_cpi=400, seed=11):
 
 def _run(sc, truth, history, pol):
     if isinstance(pol, Full):
-        sc = sc.replace(capacity=sc.n_nodes)
+        sc = sc.replace(capacity=f"fixed:c={sc.n_nodes}")
     return sc, run_fusion_center(sc, truth, history, pol, np.random.default_rng(5))
 
 
@@ -121,13 +124,13 @@ def test_compiled_loop_equals_python_driver(policy, kw):
     """The two drivers run the same steps; this proves it for every policy and option."""
     sc, truth, history = _network(kw, n_cpi=300, seed=7)
     compiled = POLICIES[policy]()
-    sc2, a = _run(sc, truth, history, compiled)
+    _, a = _run(sc, truth, history, compiled)
     _, b = _run(sc, truth, history, python_driven(POLICIES[policy]))
     for name in ("periods", "errors", "peaks", "nodes"):
         left, right = getattr(a, name), getattr(b, name)
         assert left.equals(right), (policy, name)
     if isinstance(compiled, UCB):  # the learned state is written back to the object
-        assert compiled.counts_.sum() == sc2.n_selected * len(a.periods)
+        assert compiled.counts_.sum() == a.periods["selected"].map(len).sum()
 
 
 def test_full_feedback_misses_only_unobservable_targets():

@@ -52,8 +52,7 @@ FCState = namedtuple(
 )
 
 #: Scalars of the FC, as one float array: see :func:`fc_params`.
-#: The code of the ``closest`` rule (its rows are ranked by distance).
-CLOSEST = int(_Rule.CLOSEST)
+CLOSEST = int(_Rule.CLOSEST)  #: the ``closest`` rule's code (rows ranked by distance)
 P_NODES, P_FLAG_HOLD, P_FUSION, P_AGE_CPI, P_PREDICT, P_REPORT_FILTER, P_DT = range(7)
 P_QPP, P_QPV, P_QVV = 7, 8, 9
 

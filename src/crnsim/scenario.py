@@ -143,8 +143,9 @@ class Scenario(BaseModel):
 
     @property
     def capacity(self) -> int:
-        """C, the most nodes polled in an update period (``capacity.c`` when fixed)."""
-        return self.components.capacity.peak
+        """C, the most nodes polled in an update period (``capacity.c`` when fixed; with a
+        ``rate`` capacity the largest C_t, ⌈M δ Δt⌉)."""
+        return self.components.capacity.peak(self.n_nodes, self.dt)
 
     @property
     def birth_rate(self) -> float:

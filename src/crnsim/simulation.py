@@ -206,6 +206,12 @@ def check_fits(scenario: Scenario, policy: Any, name: str | None = None) -> None
             f"policy {name or label(policy)!r} needs node positions: set layout.kind to "
             "'uniform' or 'fixed'"
         )
+    if getattr(policy, "distributed", False) and scenario.components.capacity.kind != "fixed":
+        raise ConfigError(
+            f"policy {name or label(policy)!r} is distributed: its nodes push at a budget of "
+            "their own, which takes a fixed capacity in this version (capacity.kind = "
+            "'fixed')"
+        )
 
 
 def check_fits_at(points: Mapping[int, Scenario], policy: Any, name: str) -> None:
@@ -225,8 +231,8 @@ def prepare(scenario: Scenario, policy: Any) -> tuple[Scenario, Any]:
     """
     pol: Any = resolve(policy)
     check_fits(scenario, pol, label(policy))
-    if isinstance(pol, Full):
-        scenario = scenario.replace(capacity=scenario.n_nodes)
+    if isinstance(pol, Full):  # every node, whatever the capacity's kind
+        scenario = scenario.replace(capacity=f"fixed:c={scenario.n_nodes}")
     return scenario, pol
 
 

@@ -41,7 +41,8 @@ def periods(sc, seed):
     rec = fcm.new_record(n_periods, sc.n_selected, sc.n_nodes, 1 << 16)
     setting = compiled.Setting(sc, stage.tracks.size, truth)
     for block in stage:
-        sn = snapshots(block, stage.tracks)
+        width = np.full(block.update_cpis.size, sc.n_selected, dtype=np.intp)
+        sn = snapshots(block, stage.tracks, width)
         rep = fcm.new_reports(max(int(np.diff(block.snapshot_offsets).max(initial=0)), 1))
         for p in range(block.update_cpis.size):
             i = block.first_period + p

@@ -36,10 +36,13 @@ IntArray = npt.NDArray[np.intp]
 
 
 #: One block of the node stage as the kernels take it, plus each node track's description.
-Snapshots = namedtuple("Snapshots", "cpis last_event offsets track state cov var node_of target_of")
+Snapshots = namedtuple(
+    "Snapshots", "cpis last_event offsets track state cov var node_of target_of capacity"
+)
 
 
-def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
+def snapshots(block: NodeBlock, tracks: NodeTracks, capacity: IntArray) -> Any:
+    """The block's snapshots, with ``capacity`` (P,): C_t of each of its update periods."""
     return Snapshots(
         block.update_cpis,
         block.last_event,
@@ -50,6 +53,7 @@ def snapshots(block: NodeBlock, tracks: NodeTracks) -> Any:
         block.snap_var,
         tracks.node,
         tracks.target,
+        capacity,
     )
 
 
@@ -90,11 +94,12 @@ def python_periods(
         ages, vis, var, s_j = fcm.gathered(fc, prm, sn.cpis[p], m, True)
         status[CURRENT] = p
         yield ages, vis, var, s_j
-        problem = fcm.check_selection(sel, m, fc.chosen)
+        k = sn.capacity[p]  # C_t: the caller wrote K[t] into sel[:k]
+        problem = fcm.check_selection(sel[:k], m, fc.chosen)
         if problem:
             status[PROBLEM] = problem
             return
-        fcm.apply(fc, prm, sn, p, i, sel, rec, rep)
+        fcm.apply(fc, prm, sn, p, i, sel[:k], rec, rep)
         status[APPLIED] = p
     status[RESUME] = sn.cpis.shape[0]
 
@@ -154,6 +159,9 @@ class FCRun:
         self.rec = fcm.new_record(
             n_periods, width, sc.n_nodes, min(n_periods, 1 << 14) * per_period
         )
+        #: C_t of every update period of the run (the capacity's own stream, the same for
+        #: every policy of a seed); min(C, M) in each for a fixed capacity.
+        self.c_t = per_period_capacity(sc, rng, n_periods, width)
         self.observe = active_hook(policy, "observe")  # None: nothing to call after a period
         #: Keep each period's reports in ``last_reports`` even without an ``observe`` hook
         #: (an environment passes them on); else a policy without one skips the copies.
@@ -174,7 +182,7 @@ class FCRun:
                     view = views.send(answer)
             except StopIteration:
                 return
-        sn = snapshots(block, self.tracks)
+        sn = self._snapshots(block)
         n_periods = block.update_cpis.size
         if n_periods == 0:
             return
@@ -214,6 +222,10 @@ class FCRun:
             if p < n_periods:
                 self._grow(sn, p)
 
+    def _snapshots(self, block: NodeBlock) -> Any:
+        first = block.first_period
+        return snapshots(block, self.tracks, self.c_t[first : first + block.update_cpis.size])
+
     def _grow(self, sn: Any, p: int) -> None:
         need = int(self.fc.counters[0] + sn.offsets[p + 1] - sn.offsets[p])
         self.rec = fcm.grow_record(self.rec, need)
@@ -227,7 +239,7 @@ class FCRun:
         environment steps (:mod:`crnsim.envs`).
         """
         sc, fc = self.scenario, self.fc
-        sn = snapshots(block, self.tracks)
+        sn = self._snapshots(block)
         n_periods = block.update_cpis.size
         if n_periods == 0:
             return
@@ -252,7 +264,7 @@ class FCRun:
                 view = make_view(
                     t=i + 1,
                     cpi=int(sn.cpis[status[CURRENT]]),
-                    capacity=sc.n_selected,
+                    capacity=int(sn.capacity[status[CURRENT]]),
                     available=rec.available[i].copy(),
                     track_ids=fc.ids[:n_act].copy(),
                     ages=ages,
@@ -264,7 +276,7 @@ class FCRun:
                     track_positions=fc.state[fc.ids[:n_act], :2],
                 )
                 answer = yield view
-                sel[:] = selection(answer, sc.n_selected, self.name, view.t)
+                sel[: view.capacity] = selection(answer, view.capacity, self.name, view.t)
             if status[PROBLEM]:
                 what = (
                     f"a node outside [0, {sc.n_nodes})"
@@ -286,7 +298,7 @@ class FCRun:
         n = int(rep.n[0])
         self.last_reports = Reports(
             t=i + 1,
-            selected=self.rec.selected[i].copy(),
+            selected=self.rec.selected[i, : self.rec.counts[i, 4]].copy(),  # K[t], not the -1s
             node=rep.node[:n].copy(),
             track_id=rep.track_id[:n].copy(),
             variance=rep.variance[:n].copy(),
@@ -306,6 +318,28 @@ class FCRun:
             except BaseException as exc:
                 raise_user_error(exc, self.policy, "kernels().finish")
         return self.rec
+
+
+#: The spawn key of the capacity's own stream, a child of the policy stream's seed (far from
+#: any child a run spawns), so that C_t is the same for every policy of a seed.
+CAPACITY_STREAM = (1 << 40) + 5
+
+
+def per_period_capacity(
+    sc: Scenario, rng: np.random.Generator, n_periods: int, width: int
+) -> IntArray:
+    """C_t of each of the run's update periods: the capacity component's, drawn from its own
+    stream, or ``width`` in each (a fixed capacity; a distributed policy's width)."""
+    comp = sc.components.capacity
+    seq = rng.bit_generator.seed_seq
+    if isinstance(seq, np.random.SeedSequence):
+        own = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, CAPACITY_STREAM))
+        drawn = comp.per_period(np.random.default_rng(own), n_periods, sc.n_nodes, sc.dt)
+    else:  # pragma: no cover - default_rng's always is a SeedSequence
+        drawn = comp.per_period(rng, n_periods, sc.n_nodes, sc.dt)
+    if drawn is None:
+        return np.full(n_periods, width, dtype=np.intp)
+    return np.minimum(drawn, width).astype(np.intp)
 
 
 def _compile_message(exc: BaseException) -> str:

@@ -41,9 +41,9 @@ def _run_periods(
 ) -> int:
     """Run the block's update periods from ``p_start`` on with a compiled policy.
 
-    Each period: poll (step 1), ``n = select(state, fc, prm, sn, p, t, available, out)``
-    (step 2: K[t] is ``out[:n]``; ``out`` has the record's width; with ``status[EXACT]``
-    set, n must be that width), steps 3–8, then
+    Each period: poll (step 1), ``n = select(state, fc, prm, sn, p, t, available,
+    out[:C_t])`` (step 2: K[t] is ``out[:n]``; C_t is ``sn.capacity[p]``, at most the
+    record's width; with ``status[EXACT]`` set, n must be C_t), steps 3–8, then
     ``observe(state, out[:n], rep)``. A selection out of range or repeated stops the loop
     with ``status[PROBLEM]`` set (compiled code has no bounds checks, so it is checked
     here for every policy). Returns the index of the first period not run: the block's end,
@@ -60,10 +60,11 @@ def _run_periods(
         i = first_period + p
         available = rec.available[i]
         fcm.poll(fc, sn.last_event[p], sn.cpis[p], flag_hold, available)
-        n = select(state, fc, prm, sn, p, i + 1, available, out)
-        if n < 0 or n > width:
+        k = sn.capacity[p]  # C_t, at most the width
+        n = select(state, fc, prm, sn, p, i + 1, available, out[:k])
+        if n < 0 or n > k:
             problem = 3
-        elif status[EXACT] != 0 and n != width:
+        elif status[EXACT] != 0 and n != k:
             problem = 4
         else:
             problem = fcm.check_selection(out[:n], m, fc.chosen)

@@ -169,11 +169,18 @@ def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> li
 
 def runs_table(table: pd.DataFrame, grid: Grid, scenarios: Sequence[SuiteScenario]) -> pd.DataFrame:
     """``runs.parquet``: one row per run, as ``crnsim sweep`` writes, led by ``scenario``;
-    ``budget`` is the scenario's C (the mean load every policy of it is held to)."""
+    ``budget`` is the scenario's C (the mean load every policy of it is held to; M δ Δt, a
+    float, for a rate capacity)."""
     fields = sorted({k for p in grid.points for k in p})
     out = table[[*fields, "policy", "run", "seed", *METRICS]].copy()
     names = [s.name for s in scenarios]
     out.insert(0, "scenario", scenario_column(table, grid, names))
-    budgets = {name: grid.scenario(i).capacity for i, name in enumerate(names)}
-    out["budget"] = out["scenario"].map(budgets).astype(np.int64)
+    budgets = {name: _budget(grid.scenario(i)) for i, name in enumerate(names)}
+    whole = all(float(b).is_integer() for b in budgets.values())
+    out["budget"] = out["scenario"].map(budgets).astype(np.int64 if whole else np.float64)
     return out
+
+
+def _budget(sc: Scenario) -> float:
+    """The mean reports per period a scenario's capacity allows: C, or M δ Δt for a rate."""
+    return sc.components.capacity.budget(sc.n_nodes, sc.dt)

@@ -1,13 +1,18 @@
 """The ``capacity`` family: how many reports the fusion center takes per update period.
 
-``fixed``: C reports in every update period (C ≥ M is full feedback). The family is closed
-in this version: the period loop takes one C for the whole run.
+``fixed``: C reports in every update period (C ≥ M is full feedback). ``rate``: each node
+may report δ times per second, so the FC takes C_t = ⌊M δ Δt⌋ + Bernoulli(frac(M δ Δt))
+reports in update period t (the authors' journal code). The family is closed in this
+version: the period loop takes crnsim's kinds only.
 """
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
+import numpy as np
+import numpy.typing as npt
 from pydantic import Field
 
 from crnsim.model.base import Component
@@ -19,10 +24,19 @@ class Capacity(Component):
 
     family = "capacity"
 
-    @property
-    def peak(self) -> int:
+    def peak(self, n_nodes: int, dt: float) -> int:
         """The most reports the FC takes in any period (the width of a selection)."""
         raise NotImplementedError
+
+    def budget(self, n_nodes: int, dt: float) -> float:
+        """The mean number of reports per period the FC may take: a policy's load budget."""
+        raise NotImplementedError
+
+    def per_period(
+        self, rng: np.random.Generator, n_periods: int, n_nodes: int, dt: float
+    ) -> npt.NDArray[np.intp] | None:
+        """C_t of each update period, or None when it is :meth:`peak` in every one."""
+        return None
 
 
 class FixedCapacity(Capacity):
@@ -38,9 +52,44 @@ class FixedCapacity(Capacity):
         description="C, nodes polled per update period; C >= M is full feedback.",
     )
 
-    @property
-    def peak(self) -> int:
+    def peak(self, n_nodes: int, dt: float) -> int:
         return self.c
+
+    def budget(self, n_nodes: int, dt: float) -> float:
+        return float(min(self.c, n_nodes))
+
+
+class RateCapacity(Capacity):
+    """The journal's rate limit: every node may report δ times per second, so the FC takes
+    C_t = ⌊M δ Δt⌋ + Bernoulli(frac(M δ Δt)) reports in update period t (at most M)."""
+
+    kind = "rate"
+
+    rate: float = Field(
+        0.25,
+        gt=0.0,
+        le=1e6,
+        description="delta, reports per node per second; the FC takes M delta dt per "
+        "update period on average.",
+    )
+
+    def mean(self, n_nodes: int, dt: float) -> float:
+        """M δ Δt, the expected C_t (before the cap at M)."""
+        return n_nodes * self.rate * dt
+
+    def peak(self, n_nodes: int, dt: float) -> int:
+        return max(1, min(n_nodes, math.ceil(self.mean(n_nodes, dt))))
+
+    def budget(self, n_nodes: int, dt: float) -> float:
+        return min(float(n_nodes), self.mean(n_nodes, dt))
+
+    def per_period(
+        self, rng: np.random.Generator, n_periods: int, n_nodes: int, dt: float
+    ) -> npt.NDArray[np.intp]:
+        x = self.mean(n_nodes, dt)
+        whole = math.floor(x)
+        extra = rng.random(n_periods) < x - whole
+        return np.minimum(whole + extra.astype(np.intp), n_nodes).astype(np.intp)
 
 
 FAMILY = add_family(
@@ -50,10 +99,10 @@ FAMILY = add_family(
         "fixed",
         open=False,
         summary="how many reports the FC takes per period",
-        waits_for="the period loop takes one C per run (rate limits come with the "
-        "capacity kernels)",
+        waits_for="the period loop takes crnsim's kinds: a C_t of each update period",
     )
 )
 FAMILY.register(FixedCapacity)
+FAMILY.register(RateCapacity)
 
-__all__ = ["FAMILY", "Capacity", "FixedCapacity"]
+__all__ = ["FAMILY", "Capacity", "FixedCapacity", "RateCapacity"]
