@@ -93,3 +93,25 @@ def test_the_paper_is_unchanged_by_the_capacity_family():
     plain = crnsim.simulate(Scenario(n_cpi=200), "aoi", seed=1)
     fixed = crnsim.simulate(Scenario(n_cpi=200, capacity="fixed:c=5"), "aoi", seed=1)
     assert plain.periods.equals(fixed.periods)
+
+
+def test_the_journal_preset_puts_the_journal_network_together():
+    from typer.testing import CliRunner
+
+    from crnsim.cli import app
+    from crnsim.presets import SUITE
+
+    sc = Scenario.preset("journal")
+    comps = sc.components
+    assert (sc.n_nodes, sc.dt, sc.update_prob) == (20, 0.2, 1.0)
+    assert [comps.get(f).kind for f in ("targets", "layout", "sensing", "noise", "capacity")] == [
+        "journal", "uniform", "disk", "range", "rate"
+    ]  # fmt: skip
+    assert comps.fusion.kind == "closest" and comps.sensing.coverage == 0.1
+    assert comps.noise.sigma0 == 0.01 and comps.capacity.rate == 0.25
+    assert sc.capacity == 1 and _budget(sc) == pytest.approx(1.0)
+    assert "journal" not in SUITE  # not in compare's standard suite
+    args = ["run", "--preset", "journal", "--policy", "aoi-journal:weight=range", "--n-cpi", "60"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "components: targets journal" in res.output and "C = 1" in res.output

@@ -1,9 +1,11 @@
 """Named scenarios (presets): each a base of changes from the paper's defaults.
 
-``paper`` is the paper's setting (Table I, C = 5, 2,000 CPIs) and the default; the others
-are the standard suite of ``crnsim compare`` (docs/policies.md): the paper's with one change
-each. Plain data, below the scenario, so that :meth:`crnsim.Scenario.preset`,
-``crnsim run --preset``, ``preset = "NAME"`` in a file and the suite read one list.
+``paper`` is the paper's setting (Table I, C = 5, 2,000 CPIs) and the default; the next
+six are the standard suite of ``crnsim compare`` (docs/policies.md): the paper's with one
+change each. ``journal`` is the authors' journal network as far as crnsim has it
+(docs/components.md); it is not in the suite. Plain data, below the scenario, so that
+:meth:`crnsim.Scenario.preset`, ``crnsim run --preset``, ``preset = "NAME"`` in a file and
+the suite read one list.
 """
 
 from __future__ import annotations
@@ -23,10 +25,31 @@ PRESETS: dict[str, tuple[dict[str, Any], str]] = {
     "poor-sensors": ({"variance_scale": 10.0}, "noisy nodes"),
 }
 
+#: Presets that are not in the suite: name → (changes, what the preset is).
+OTHERS: dict[str, tuple[dict[str, Any], str]] = {
+    "journal": (
+        {
+            "n_nodes": 20,
+            "dt": 0.2,
+            "update_prob": 1.0,
+            "targets.kind": "journal",
+            "layout.kind": "uniform",
+            "sensing.kind": "disk",
+            "sensing.coverage": 0.1,
+            "noise.kind": "range",
+            "noise.sigma0": 0.01,
+            "capacity.kind": "rate",
+            "capacity.rate": 0.25,
+            "fusion.kind": "closest",
+        },
+        "the authors' journal network: positions, disks, range noise, a rate limit",
+    ),
+}
+
 
 def names() -> list[str]:
-    """The presets' names, ``paper`` first."""
-    return list(PRESETS)
+    """The presets' names, ``paper`` first, the suite's, then the others."""
+    return [*PRESETS, *OTHERS]
 
 
 def changes(name: str) -> dict[str, Any]:
@@ -34,9 +57,10 @@ def changes(name: str) -> dict[str, Any]:
     if not isinstance(name, str):
         raise ConfigError(f"preset: must be a preset name, got {name!r}")
     key = name.lower()
-    if key not in PRESETS:
-        raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(PRESETS)})")
-    return dict(PRESETS[key][0])
+    every = {**PRESETS, **OTHERS}
+    if key not in every:
+        raise ConfigError(f"unknown preset {name!r} (choose from {', '.join(every)})")
+    return dict(every[key][0])
 
 
-__all__ = ["PRESETS", "changes", "names"]
+__all__ = ["OTHERS", "PRESETS", "changes", "names"]
