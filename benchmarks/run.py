@@ -568,43 +568,61 @@ def bench_default_run(quick: bool, problems: list[str]) -> dict[str, Any]:
 
 
 def bench_coverage(quick: bool) -> dict[str, Any]:
-    """A default run on the paper's network with node positions, disk coverage and range
-    noise, against the paper's default run, interleaved in this process (the goal of a
-    default journal run, ≤ 2× the paper's, holds for its coverage part)."""
+    """Default runs of the paper's network with node positions, disk coverage and range
+    noise, and of the ``journal`` preset (issue 20's goal: ≤ 2× the paper's), against the
+    paper's default run, interleaved in this process, per seed."""
     paper = crnsim.Scenario()
     disk = crnsim.Scenario(
         **{"layout.kind": "uniform", "sensing.kind": "disk", "noise.kind": "range"}
     )
-    crnsim.simulate(paper, "aoi", seed=0)  # warm-up
-    crnsim.simulate(disk, "aoi", seed=0)
+    journal = crnsim.Scenario.preset("journal")
+    for sc in (paper, disk, journal):  # warm-up
+        crnsim.simulate(sc, "aoi", seed=0)
     repeat = 3 if quick else 15
-    ratios, t_paper, t_disk = [], [], []
+    times: dict[str, list[float]] = {"paper": [], "coverage": [], "journal": []}
     for i in range(repeat):
-        a = timed(lambda i=i: crnsim.simulate(paper, "aoi", seed=i), 1)[0]
-        b = timed(lambda i=i: crnsim.simulate(disk, "aoi", seed=i), 1)[0]
-        t_paper.append(a)
-        t_disk.append(b)
-        ratios.append(b / a)
-    ratio = float(np.median(ratios))
+        for name, sc in (("paper", paper), ("coverage", disk), ("journal", journal)):
+            times[name].append(timed(lambda i=i, sc=sc: crnsim.simulate(sc, "aoi", seed=i), 1)[0])
+    paper_t = np.array(times["paper"])
+    ratio = float(np.median(np.array(times["coverage"]) / paper_t))
+    journal_ratio = float(np.median(np.array(times["journal"]) / paper_t))
+    goal = GOALS["coverage_ratio"]
     res = {
         "repeats": repeat,
-        "paper_ms": 1e3 * float(np.median(t_paper)),
-        "coverage_ms": 1e3 * float(np.median(t_disk)),
+        "paper_ms": 1e3 * float(np.median(paper_t)),
+        "coverage_ms": 1e3 * float(np.median(times["coverage"])),
+        "journal_ms": 1e3 * float(np.median(times["journal"])),
         "ratio": ratio,
-        "goal_ratio": GOALS["coverage_ratio"],
-        "goal_met": ratio <= GOALS["coverage_ratio"],
+        "journal_ratio": journal_ratio,
+        "goal_ratio": goal,
+        "goal_met": ratio <= goal,
+        "journal_goal_met": journal_ratio <= goal,
     }
     print_table(
-        f"2b. Disk coverage and range noise (uniform layout), median of {repeat} seeds",
-        ["", "wall ms"],
+        f"2b. Node positions, disks, range noise; the journal preset, median of {repeat} seeds",
+        ["", "wall ms", "÷ paper"],
         [
-            ["the paper's default run (aoi)", fmt(res["paper_ms"], 1)],
-            ["  with layout uniform, sensing disk, noise range", fmt(res["coverage_ms"], 1)],
+            ["the paper's default run (aoi)", fmt(res["paper_ms"], 1), "1.00×"],
+            [
+                "  with layout uniform, sensing disk, noise range",
+                fmt(res["coverage_ms"], 1),
+                f"{ratio:.2f}×",
+            ],
+            [
+                "  the journal preset (2,000 update periods)",
+                fmt(res["journal_ms"], 1),
+                f"{journal_ratio:.2f}×",
+            ],
         ],
     )
-    verdict = "met" if res["goal_met"] else "NOT met"
-    goal = GOALS["coverage_ratio"]
-    print(f"  Ratio {ratio:.2f}× (per seed, interleaved); goal ≤ {goal:.0f}×: {verdict}")
+    for what, r in (("coverage", ratio), ("journal", journal_ratio)):
+        verdict = "met" if r <= goal else "NOT met"
+        print(f"  {what}: {r:.2f}× the paper's (per seed, interleaved); goal ≤ {goal:.0f}×: "
+              f"{verdict}")  # fmt: skip
+    print(
+        "  The journal preset has 5× the paper's update periods (every CPI) and 20 nodes;\n"
+        "  its FC steps run in each of them."
+    )
     return res
 
 
