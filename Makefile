@@ -12,9 +12,10 @@ STAMP  := $(VENV)/.installed
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@echo "make: setting up $(VENV): crnsim and its dependencies (a minute or two, once)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,distributed,rl]'
+	$(BIN)/python -m pip install --progress-bar on -e '.[dev,distributed,rl]'
 	touch $(STAMP)
 
 reproduce: $(STAMP)
