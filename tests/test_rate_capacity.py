@@ -115,3 +115,38 @@ def test_the_journal_preset_puts_the_journal_network_together():
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 0, res.output
     assert "components: targets journal" in res.output and "C = 1" in res.output
+
+
+def test_coverage_runs_compiled_only_if_every_c_t_is_enumerable():
+    from crnsim.policies import AoI
+    from crnsim.policies.compiled import Setting
+
+    on = Scenario(n_nodes=18, capacity="rate:rate=0.6389")  # 11.5: C(18, 11) = 31,824
+    assert AoI(method="coverage").kernels(Setting(on, 0)) is None  # the Python driver
+    fixed = Scenario(n_nodes=18, capacity=12)  # C(18, 12) = 18,564: enumerable
+    assert AoI(method="coverage").kernels(Setting(fixed, 0)) is not None
+    # a whole M δ Δt to 1e-9 has one C_t and a peak of it (7.000000000000001 is 7)
+    sc = Scenario(n_nodes=25, capacity="rate:rate=0.28")
+    assert sc.capacity == 7 and sc.components.capacity.possible(25, 1.0) == [7]
+
+
+def test_compare_takes_a_scenario_file_with_a_rate_and_a_disk(tmp_path):
+    """Columns of options that only some points' kinds have are None elsewhere (it failed
+    after every simulation had run); the budget of a rate is M δ Δt, a float."""
+    from crnsim.experiments.compare import run_compare
+
+    rate = tmp_path / "rate.toml"
+    rate.write_text('dt = 0.2\nupdate_prob = 1.0\nn_nodes = 20\n[capacity]\nkind = "rate"\n'
+                    "rate = 0.3\n")  # fmt: skip
+    disk = tmp_path / "disk.toml"
+    disk.write_text('[layout]\nkind = "uniform"\n[sensing]\nkind = "disk"\ncoverage = 0.2\n')
+    res = run_compare(
+        tmp_path / "out", policies=["random"], scenarios=["paper"],
+        scenario_files=[rate, disk], runs=2, quick=True, workers=1, progress=False,
+    )  # fmt: skip
+    runs = res["runs"]
+    by = runs.groupby("scenario")
+    assert by["budget"].first().to_dict() == {"paper": 5.0, "rate": pytest.approx(1.2), "disk": 5.0}
+    assert runs.loc[runs["scenario"] == "rate", "capacity.rate"].eq(0.3).all()
+    assert runs.loc[runs["scenario"] == "paper", "capacity.rate"].isna().all()
+    assert runs.loc[runs["scenario"] == "disk", "sensing.coverage"].eq(0.2).all()

@@ -212,7 +212,7 @@ def run(
         except ConfigError as exc:
             fail(str(exc))
     summary = result.summary()
-    changed = changed_components(result.scenario)
+    changed = changed_components(sc)  # as given (full's C = M is not a change of yours)
     if changed:
         console.print(f"components: {changed}", highlight=False, markup=False)
     print_summary(

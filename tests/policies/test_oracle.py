@@ -205,3 +205,33 @@ def test_options_name_and_engine_only():
     check_policy(Oracle())
     with pytest.raises(ConfigError, match="needs the truth"):
         Oracle().kernels(compiled.Setting(crnsim.Scenario(), 0))
+
+
+def test_exact_mode_searches_the_c_t_subsets_of_a_period_below_the_width():
+    """A rate capacity: a period's C_t may be below the width the state was made for. The
+    exhaustive search must try C_t-subsets only (its scratch holds the width's entries from
+    a larger period before: they must not enter)."""
+    m = 6
+    sc = crnsim.Scenario(n_nodes=m, capacity=3, n_cpi=160, observe_prob=0.5)
+    exact = Oracle(exact_max=10**6)
+    state, checked = None, 0
+    for truth, setting, fc, prm, sn, p, apply in periods(sc, 7):
+        if state is None:
+            state = exact.kernels(setting).state
+        wide = np.empty(3, dtype=np.intp)
+        oracle.choose(state, fc, prm, sn, p, wide)  # fills the scratch with 3 entries
+        out = np.empty(2, dtype=np.intp)
+        oracle.choose(state, fc, prm, sn, p, out)
+        best = min(scores(sc, truth, fc, sn, p, list(itertools.combinations(range(m), 2))))
+        (got,) = scores(sc, truth, fc, sn, p, [out])
+        assert got == pytest.approx(best, rel=1e-9, abs=1e-9)
+        checked += 1
+        apply(wide)
+    assert checked > 20
+
+
+def test_the_oracle_is_exact_only_if_every_c_t_is_enumerable():
+    sc = crnsim.Scenario(n_nodes=18, dt=1.0, capacity="rate:rate=0.6389")  # 11.5: C_t 11, 12
+    assert sorted({11, 12}) == compiled.possible_capacities(sc)
+    assert Oracle(exact_max=20_000).is_exact(sc) is False  # C(18, 11) = 31,824
+    assert Oracle(exact_max=40_000).is_exact(sc) is True

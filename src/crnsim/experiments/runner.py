@@ -392,12 +392,23 @@ def grid_folder(
         yield folder
 
 
+def point_value(grid: Grid, i: int, name: str) -> Any:
+    """Point ``i``'s value of ``name``: its own, else its scenario's; None where its kinds
+    have no such option (a dotted option of another point's kind)."""
+    if name in grid.points[i]:
+        return grid.points[i][name]
+    try:
+        return grid.scenario(i).get(name)
+    except ConfigError:
+        return None
+
+
 def assemble(grid: Grid, tasks: Iterable[Task], results: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """One tidy table in a fixed order, whatever order the tasks finished in."""
     table = pd.concat([results[t.name] for t in tasks], ignore_index=True)
     fields = sorted({k for p in grid.points for k in p})
     for f in fields:
-        table.insert(0, f, [grid.points[i].get(f, grid.base.get(f)) for i in table["point"]])
+        table.insert(0, f, [point_value(grid, int(i), f) for i in table["point"]])
     order = {(i, label(p)): k for k, (i, p) in enumerate(grid.combos())}
     table["_order"] = [order[(i, p)] for i, p in zip(table["point"], table["policy"], strict=True)]
     table = table.sort_values(["_order", "run"], kind="stable", ignore_index=True)

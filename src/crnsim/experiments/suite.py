@@ -156,15 +156,22 @@ def scenario_column(table: pd.DataFrame, grid: Grid, names: Sequence[str]) -> li
 
     Rows are matched on the point fields (distinct for distinct scenarios).
     """
+    from crnsim.experiments.runner import point_value
+
     fields = sorted({k for p in grid.points for k in p})
     by_values = {
-        tuple(p.get(f, grid.base.get(f)) for f in fields): name
-        for p, name in zip(grid.points, names, strict=True)
+        tuple(_missing_as_none(point_value(grid, i, f)) for f in fields): name
+        for i, name in enumerate(names)
     }
     keys = zip(*(table[f].tolist() for f in fields), strict=True) if fields else None
     if keys is None:
         return [names[0]] * len(table)
-    return [by_values[tuple(k)] for k in keys]
+    return [by_values[tuple(_missing_as_none(v) for v in k)] for k in keys]
+
+
+def _missing_as_none(value: Any) -> Any:
+    """None for an option a point's kinds lack, however the table holds it (None or NaN)."""
+    return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
 
 
 def runs_table(table: pd.DataFrame, grid: Grid, scenarios: Sequence[SuiteScenario]) -> pd.DataFrame:

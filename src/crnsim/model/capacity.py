@@ -38,6 +38,10 @@ class Capacity(Component):
         """C_t of each update period, or None when it is :meth:`peak` in every one."""
         return None
 
+    def possible(self, n_nodes: int, dt: float) -> list[int]:
+        """Every C_t a period can have (ascending): what an exhaustive search must allow for."""
+        return [min(self.peak(n_nodes, dt), n_nodes)]
+
 
 class FixedCapacity(Capacity):
     """The paper's capacity: C nodes polled in every update period."""
@@ -78,17 +82,22 @@ class RateCapacity(Capacity):
         return n_nodes * self.rate * dt
 
     def peak(self, n_nodes: int, dt: float) -> int:
-        return max(1, min(n_nodes, math.ceil(self.mean(n_nodes, dt))))
+        # to 1e-9: M δ Δt = 7.000000000000001 (25 · 0.28 · 1) is 7, C_t is never 8
+        return max(1, min(n_nodes, math.ceil(self.mean(n_nodes, dt) - 1e-9)))
 
     def budget(self, n_nodes: int, dt: float) -> float:
         return min(float(n_nodes), self.mean(n_nodes, dt))
+
+    def possible(self, n_nodes: int, dt: float) -> list[int]:
+        low = min(math.floor(self.mean(n_nodes, dt) + 1e-9), n_nodes)
+        return sorted({low, self.peak(n_nodes, dt)})
 
     def per_period(
         self, rng: np.random.Generator, n_periods: int, n_nodes: int, dt: float
     ) -> npt.NDArray[np.intp]:
         x = self.mean(n_nodes, dt)
-        whole = math.floor(x)
-        extra = rng.random(n_periods) < x - whole
+        whole = math.floor(x + 1e-9)  # to 1e-9, as the peak
+        extra = rng.random(n_periods) < max(x - whole, 0.0)
         return np.minimum(whole + extra.astype(np.intp), n_nodes).astype(np.intp)
 
 

@@ -34,7 +34,7 @@ from crnsim.policies.base import (
     FloatArray,
     IntArray,
 )
-from crnsim.policies.compiled import Kernels, Setting, fc_view, no_observe
+from crnsim.policies.compiled import Kernels, Setting, fc_view, no_observe, possible_capacities
 from crnsim.policies.solvers import (
     METHOD_CODES,
     METHODS,
@@ -426,8 +426,10 @@ class AoI(BasePolicy):
         """The compiled form; None (the Python driver) for exact coverage whose C-subsets
         exceed the enumeration limit, which solves an integer program each period."""
         sc = setting.scenario
-        if self.method == "coverage" and not enumerable(sc.n_nodes, sc.n_selected):
-            return None
+        if self.method == "coverage" and not all(
+            enumerable(sc.n_nodes, c) for c in possible_capacities(sc)
+        ):
+            return None  # some period's C_t-subsets are too many to enumerate
         self.validate()
         by_range = self.weight == "range"
         if by_range and setting.node_positions is None:

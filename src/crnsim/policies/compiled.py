@@ -65,6 +65,11 @@ class Setting(NamedTuple):
     node_positions: Any = None
 
 
+def possible_capacities(scenario: Scenario) -> list[int]:
+    """Every C_t an update period of ``scenario`` can have (the capacity component's)."""
+    return scenario.components.capacity.possible(scenario.n_nodes, scenario.dt)
+
+
 class Kernels(NamedTuple):
     """A compiled policy as the engine runs it.
 

@@ -30,7 +30,7 @@ from crnsim.engine.periods import run_periods
 from crnsim.errors import ConfigError
 from crnsim.gospa import _parts
 from crnsim.policies.base import IntArray, KernelPolicy
-from crnsim.policies.compiled import Kernels, Setting, no_observe
+from crnsim.policies.compiled import Kernels, Setting, no_observe, possible_capacities
 from crnsim.targets import Truth
 
 #: The default of ``exact_max``: exhaustive search up to this many C-subsets (15 nodes:
@@ -167,7 +167,7 @@ def exact_into(st: Any, fc: Any, prm: Any, sn: Any, p: int, out: IntArray) -> No
     """The C-subset with the lowest GOSPA, every one tried in lexicographic order (ties: the
     first)."""
     m, n = fc.last_selected.shape[0], out.shape[0]
-    comb = st.subset
+    comb = st.subset[:n]  # C_t of this period (at most the width st.subset has)
     for i in range(n):
         comb[i] = i
     best_cost = math.inf
@@ -250,8 +250,9 @@ class Oracle(KernelPolicy):
         check_exact_max(self.exact_max)
 
     def is_exact(self, scenario: Any) -> bool:
-        """Whether it searches every C-subset in ``scenario``."""
-        return math.comb(scenario.n_nodes, scenario.n_selected) <= int(self.exact_max)
+        """Whether it searches every C_t-subset in ``scenario``, for every C_t it can have."""
+        m = scenario.n_nodes
+        return all(math.comb(m, c) <= int(self.exact_max) for c in possible_capacities(scenario))
 
     def kernels(self, setting: Setting) -> Kernels:
         """The compiled form, with the run's ground truth."""
