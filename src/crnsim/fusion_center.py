@@ -51,8 +51,8 @@ FCState = namedtuple(
     "chosen reported fused was_active scratch_ids cov_cpi nodes",
 )
 
-#: Scalars of the FC, as one float array: see :func:`fc_params`.
 CLOSEST = int(_Rule.CLOSEST)  #: the ``closest`` rule's code (rows ranked by distance)
+#: Scalars of the FC, as one float array: see :func:`fc_params`.
 P_NODES, P_FLAG_HOLD, P_FUSION, P_AGE_CPI, P_PREDICT, P_REPORT_FILTER, P_DT = range(7)
 P_QPP, P_QPV, P_QVV = 7, 8, 9
 

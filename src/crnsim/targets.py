@@ -25,6 +25,7 @@ from crnsim.engine.jit import njit
 from crnsim.errors import UserCodeError, qualified_name, raise_user_error
 from crnsim.journal_targets import simulate_journal
 from crnsim.model import family
+from crnsim.model.base import own_stream
 from crnsim.model.layout import check_positions
 from crnsim.model.sections import region_of
 from crnsim.model.targets import JournalTargets
@@ -151,7 +152,7 @@ def simulate_targets(scenario: Scenario, rng: np.random.Generator) -> TargetHist
     sc = scenario
     n_cpi, m = sc.n_cpi, sc.n_nodes
     if isinstance(sc.components.targets, JournalTargets):  # its own sequential process
-        js = simulate_journal(sc.components.targets, n_cpi, sc.dt, _own_stream(rng, "targets"))
+        js = simulate_journal(sc.components.targets, n_cpi, sc.dt, own_stream(rng, "targets"))
         visible = _drawn(sc.components.sensing, "visible", rng, js.start, m)
         variance = _drawn(sc.components.noise, "variance", rng, js.start, m)
         n_rows = np.maximum(js.last - js.first + 1, 0)
@@ -263,30 +264,10 @@ def _positions(
 ) -> FloatArray | None:
     """The layout component's node positions, from its own stream, checked."""
     try:
-        out = comp.positions(_own_stream(rng, "layout"), n_nodes, region_size)
+        out = comp.positions(own_stream(rng, "layout"), n_nodes, region_size)
     except BaseException as exc:
         raise_user_error(exc, comp, "positions")
     return check_positions(comp, out, n_nodes)
-
-
-#: The spawn key that makes a component's own stream out of the scene stream's seed (far from
-#: any child a run spawns).
-_OWN_STREAM = {
-    "sensing": 1 << 40,
-    "noise": (1 << 40) + 1,
-    "layout": (1 << 40) + 2,
-    "targets": (1 << 40) + 3,
-}
-
-
-def _own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:
-    """A component's own stream: a child of the scene stream's seed, so that its draws move
-    no other draw of the run (the scene stream itself is not advanced)."""
-    seq = rng.bit_generator.seed_seq
-    if not isinstance(seq, np.random.SeedSequence):  # pragma: no cover - default_rng's always is
-        raise TypeError("the scene stream must come from a SeedSequence")
-    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, _OWN_STREAM[family]))
-    return np.random.default_rng(child)
 
 
 def _drawn(comp: Any, method: str, rng: np.random.Generator, position: FloatArray, m: int) -> Any:
@@ -301,7 +282,7 @@ def _drawn(comp: Any, method: str, rng: np.random.Generator, position: FloatArra
     if comp.stream == "scene" and type(comp).__module__.startswith("crnsim."):
         stream = rng
     else:
-        stream = _own_stream(rng, comp.family)
+        stream = own_stream(rng, comp.family)
         # The scene stream is left where the paper's default component leaves it, so that
         # the targets' lifetimes and turns are the paper's (common random numbers).
         fam = family(comp.family)

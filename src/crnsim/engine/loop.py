@@ -27,6 +27,7 @@ from crnsim import fusion_center as fcm
 from crnsim.engine import periods
 from crnsim.engine.jit import COMPILE_ERRORS, njit
 from crnsim.errors import ConfigError, PolicyError, qualified_name, raise_user_error
+from crnsim.model.base import own_stream
 from crnsim.nodes import NodeBlock, NodeTracks
 from crnsim.policies.base import Reports, View, active_hook, make_view
 from crnsim.policies.compiled import Setting, kernels_of
@@ -320,23 +321,14 @@ class FCRun:
         return self.rec
 
 
-#: The spawn key of the capacity's own stream, a child of the policy stream's seed (far from
-#: any child a run spawns), so that C_t is the same for every policy of a seed.
-CAPACITY_STREAM = (1 << 40) + 5
-
-
 def per_period_capacity(
     sc: Scenario, rng: np.random.Generator, n_periods: int, width: int
 ) -> IntArray:
     """C_t of each of the run's update periods: the capacity component's, drawn from its own
-    stream, or ``width`` in each (a fixed capacity; a distributed policy's width)."""
+    stream (a child of the policy stream's seed), or ``width`` in each (a fixed capacity; a
+    distributed policy's width)."""
     comp = sc.components.capacity
-    seq = rng.bit_generator.seed_seq
-    if isinstance(seq, np.random.SeedSequence):
-        own = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, CAPACITY_STREAM))
-        drawn = comp.per_period(np.random.default_rng(own), n_periods, sc.n_nodes, sc.dt)
-    else:  # pragma: no cover - default_rng's always is a SeedSequence
-        drawn = comp.per_period(rng, n_periods, sc.n_nodes, sc.dt)
+    drawn = comp.per_period(own_stream(rng, "capacity"), n_periods, sc.n_nodes, sc.dt)
     if drawn is None:
         return np.full(n_periods, width, dtype=np.intp)
     return np.minimum(drawn, width).astype(np.intp)

@@ -100,3 +100,25 @@ def kind_of(cls: type[Component]) -> str:
     if cls.kind and KINDS.get(cls.family, {}).get(cls.kind) is cls:
         return cls.kind
     return f"{cls.__module__}:{cls.__qualname__}"
+
+
+#: The spawn key that makes a family's own stream out of a run's stream seed (far from any
+#: child a run spawns): the targets, layout, sensing and noise from the scene stream's seed,
+#: the capacity from the policy stream's (so that C_t is the same for every policy).
+OWN_STREAM = {
+    "sensing": 1 << 40,
+    "noise": (1 << 40) + 1,
+    "layout": (1 << 40) + 2,
+    "targets": (1 << 40) + 3,
+    "capacity": (1 << 40) + 5,
+}
+
+
+def own_stream(rng: np.random.Generator, family: str) -> np.random.Generator:
+    """A family's own stream: a child of ``rng``'s seed, so that its draws move no other
+    draw of the run (``rng`` itself is not advanced)."""
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence):  # pragma: no cover - default_rng's always is
+        raise TypeError("a run's stream must come from a SeedSequence")
+    child = np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, OWN_STREAM[family]))
+    return np.random.default_rng(child)
